@@ -1,0 +1,120 @@
+"""Feedback channels: what the agent is allowed to observe of MountainCar.
+
+Six channels exist, in this fixed order: ``x``, ``v`` (the environment's position and
+velocity), ``x_prev``, ``v_prev`` (the previous step's) and the deltas ``dx = x - x_prev``,
+``dv = v - v_prev``. On the first step of an episode the previous values equal the current
+ones. A modality is a subset of channels (Table II of the paper).
+
+The channel values are computed in float64 from the environment's float32 observation by
+one compiled function, :func:`channel_values`, which both engines call, so the arithmetic
+cannot drift between them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "CHANNELS",
+    "MODALITIES",
+    "BOUNDS_MODES",
+    "channel_ids",
+    "channel_bounds",
+    "channel_values",
+    "modality_label",
+]
+
+CHANNELS: tuple[str, ...] = ("x", "v", "x_prev", "v_prev", "dx", "dv")
+
+#: Table II of the paper, with FM4 done right (position only).
+MODALITIES: dict[str, tuple[str, ...]] = {
+    "fm0": ("x", "v"),
+    "fm1": ("x", "v", "x_prev", "v_prev"),
+    "fm2": ("x", "v", "dx", "dv"),
+    "fm3": ("x", "v", "x_prev", "v_prev", "dx", "dv"),
+    "fm4": ("x",),
+}
+
+# MountainCar-v0's constants (gymnasium/envs/classic_control/mountain_car.py).
+MIN_POSITION = -1.2
+MAX_POSITION = 0.6
+MAX_SPEED = 0.07
+FORCE = 0.001
+GRAVITY = 0.0025
+
+# Bounds per channel. "physical" uses the environment's bounds for the state channels
+# and the tightest bounds one ordinary step allows for the deltas: |dx| <= max_speed
+# because position moves by the (clipped) velocity, and |dv| <= force + gravity because
+# that is the largest change one step's acceleration makes. The one exception, the
+# left-wall stop that zeroes a negative velocity, lands in dv's top bin by clipping.
+# "paper" reproduces the paper code's doubled bounds for the deltas.
+_PHYSICAL = {
+    "x": (MIN_POSITION, MAX_POSITION),
+    "v": (-MAX_SPEED, MAX_SPEED),
+    "x_prev": (MIN_POSITION, MAX_POSITION),
+    "v_prev": (-MAX_SPEED, MAX_SPEED),
+    "dx": (-MAX_SPEED, MAX_SPEED),
+    "dv": (-(FORCE + GRAVITY), FORCE + GRAVITY),
+}
+_PAPER = {
+    **_PHYSICAL,
+    "dx": (2 * MIN_POSITION, 2 * MAX_POSITION),
+    "dv": (-2 * MAX_SPEED, 2 * MAX_SPEED),
+}
+BOUNDS_MODES: dict[str, dict[str, tuple[float, float]]] = {"physical": _PHYSICAL, "paper": _PAPER}
+
+
+def channel_ids(channels) -> np.ndarray:
+    """Map channel names to their positions in :data:`CHANNELS` (raises on unknown names)."""
+    ids = []
+    for name in channels:
+        if name not in CHANNELS:
+            raise ValueError(f"unknown channel {name!r}; allowed: {', '.join(CHANNELS)}")
+        ids.append(CHANNELS.index(name))
+    return np.asarray(ids, dtype=np.int64)
+
+
+def channel_bounds(channels, mode: str = "physical") -> tuple[np.ndarray, np.ndarray]:
+    """Low and high bound of each named channel under a bounds mode."""
+    if mode not in BOUNDS_MODES:
+        raise ValueError(f"unknown bounds mode {mode!r}; allowed: {', '.join(BOUNDS_MODES)}")
+    table = BOUNDS_MODES[mode]
+    low = np.array([table[c][0] for c in channels], dtype=np.float64)
+    high = np.array([table[c][1] for c in channels], dtype=np.float64)
+    return low, high
+
+
+def modality_label(name: str, channels) -> str:
+    """The modality's name when its channels are that preset's, else the channels joined by '+'.
+
+    A user may override ``modality.channels`` while the group still says ``fm0``; labelling
+    such a run ``fm0`` would mislead every table built from the tags.
+    """
+    channels = tuple(channels)
+    if MODALITIES.get(name) == channels:
+        return name
+    return "+".join(channels)
+
+
+@njit(cache=True, nogil=True)
+def channel_values(x, v, x_prev, v_prev, ids, out):
+    """Write the selected channels of one step into ``out`` (float64)."""
+    x = np.float64(x)
+    v = np.float64(v)
+    x_prev = np.float64(x_prev)
+    v_prev = np.float64(v_prev)
+    for k in range(ids.shape[0]):
+        c = ids[k]
+        if c == 0:
+            out[k] = x
+        elif c == 1:
+            out[k] = v
+        elif c == 2:
+            out[k] = x_prev
+        elif c == 3:
+            out[k] = v_prev
+        elif c == 4:
+            out[k] = x - x_prev
+        else:
+            out[k] = v - v_prev

@@ -1,0 +1,129 @@
+"""The reference engine: the Q-learning loop around the real Gymnasium environment object.
+
+Everything the agent sees goes through ``gymnasium.make`` and the :class:`FeedbackChannels`
+wrapper; the arithmetic of the agent is the compiled core that the fast engine uses too.
+It is slow (tens of thousands of steps per second) and is kept as the definition of what
+a run means.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+from mcq.discretizer import grid_index
+from mcq.exploration import next_epsilon
+from mcq.feedback_wrapper import FeedbackChannels
+from mcq.q_learning import greedy_action, td_target, td_update
+from mcq.q_table import N_ACTIONS, QTable
+from mcq.result import RunResult, Trajectories
+from mcq.seeding import agent_rng, q_init_key
+from mcq.settings import Settings
+from mcq.stop_rule import next_streak
+
+__all__ = ["run_gym"]
+
+
+def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Train one agent through Gymnasium; ``progress(episode)`` is called after each episode."""
+    s_run, s_agent = settings.run, settings.agent
+    env = FeedbackChannels(
+        gym.make(settings.env.id, max_episode_steps=settings.env.max_episode_steps),
+        settings.modality.channels,
+        settings.discretizer.bounds,
+    )
+    grid = settings.grid()
+    low, bins, edges, scale = grid.low, grid.bins, grid.edges, grid.scale
+    table = QTable(grid.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)
+    rng = agent_rng(s_run.seed)
+    alpha, gamma, goal = s_agent.alpha, s_agent.gamma, s_agent.goal_reward
+
+    n_max = s_run.max_episodes
+    rewards = np.zeros(n_max, dtype=np.float64)
+    lengths = np.zeros(n_max, dtype=np.int64)
+    won = np.zeros(n_max, dtype=bool)
+    epsilons = np.zeros(n_max, dtype=np.float64)
+    snapshots = {}
+    snapshot_at = set(s_run.snapshot_episodes)
+    rec_eps, rec_x, rec_v, rec_a, rec_off = [], [], [], [], [0]
+
+    epsilon = s_agent.epsilon
+    streak = 0
+    episode = 0
+    started = time.perf_counter()
+    try:
+        while episode < n_max and streak < s_run.wins_to_solve:
+            episode += 1
+            ch, _ = env.reset(seed=s_run.seed if episode == 1 else None)
+            # Keep every k-th episode and the last one; an episode can only be the last if
+            # it is the final allowed one or could complete the winning streak.
+            periodic = episode % s_run.record_every == 0
+            record = periodic or episode == n_max or streak == s_run.wins_to_solve - 1
+            xs, vs, acts = [], [], []
+            state = grid_index(ch, low, bins, edges, scale)
+            total, steps, terminated = 0.0, 0, False
+            while True:
+                if record:
+                    obs = env.last_observation
+                    xs.append(obs[0])
+                    vs.append(obs[1])
+                if rng.random() < epsilon:
+                    action = int(rng.integers(0, N_ACTIONS))
+                else:
+                    action = int(greedy_action(table.values, table.slot(state)))
+                if record:
+                    acts.append(action)
+                ch, reward, terminated, truncated, _ = env.step(action)
+                nxt = grid_index(ch, low, bins, edges, scale)
+                target = td_target(table.values, table.slot(nxt), reward, terminated, gamma, goal)
+                td_update(table.values, table.slot(state), action, target, alpha)
+                state = nxt
+                total += reward
+                steps += 1
+                if terminated or truncated:
+                    break
+            i = episode - 1
+            rewards[i], lengths[i], won[i], epsilons[i] = total, steps, terminated, epsilon
+            streak = next_streak(streak, terminated)
+            last = episode == n_max or streak >= s_run.wins_to_solve
+            if periodic or (record and last):
+                obs = env.last_observation
+                xs.append(obs[0])
+                vs.append(obs[1])
+                acts.append(-1)
+                rec_eps.append(episode)
+                rec_x += xs
+                rec_v += vs
+                rec_a += acts
+                rec_off.append(len(rec_x))
+            if episode in snapshot_at:
+                snapshots[episode] = table.data()
+            epsilon = next_epsilon(epsilon, s_agent.epsilon_decay, s_agent.epsilon_min)
+            if progress is not None:
+                progress(episode)
+    finally:
+        env.close()
+    seconds = time.perf_counter() - started
+    n = episode
+    return RunResult(
+        settings=settings,
+        engine="gym",
+        rewards=rewards[:n],
+        lengths=lengths[:n],
+        won=won[:n],
+        epsilons=epsilons[:n],
+        q_table=table.data(),
+        snapshots=snapshots,
+        trajectories=Trajectories(
+            np.asarray(rec_eps, dtype=np.int64),
+            np.asarray(rec_off, dtype=np.int64),
+            np.asarray(rec_x, dtype=np.float32),
+            np.asarray(rec_v, dtype=np.float32),
+            np.asarray(rec_a, dtype=np.int8),
+        ),
+        train_seconds=seconds,
+        q_table_bytes=table.nbytes,
+    )

@@ -1,0 +1,326 @@
+"""The validated settings of one training run, built from a plain (resolved) config dict.
+
+This is the boundary between Hydra's world and the core: the command line hands over a
+plain dict, and what comes out is frozen dataclasses whose every field is checked. Each
+error names the key, the value and what is allowed, in one line, so that a typo in a
+sweep fails before anything is trained or logged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from mcq.channels import BOUNDS_MODES, CHANNELS, MODALITIES, channel_bounds, modality_label
+from mcq.discretizer import UniformGrid
+from mcq.q_table import dense_bytes
+
+__all__ = [
+    "ConfigError",
+    "EnvSettings",
+    "ModalitySettings",
+    "DiscretizerSettings",
+    "AgentSettings",
+    "RunSettings",
+    "TrackingSettings",
+    "Settings",
+    "settings_from_dict",
+    "flatten",
+]
+
+ENGINES = ("gym",)
+TABLE_KINDS = ("auto", "dense", "sparse")
+
+
+class ConfigError(ValueError):
+    """A config value is not allowed; the message names key, value and what is allowed."""
+
+    def __init__(self, key: str, value: Any, allowed: str):
+        self.key, self.value, self.allowed = key, value, allowed
+        super().__init__(f"{key}={_show(value)} is not allowed; {allowed}")
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_show(v) for v in value) + "]"
+    return str(value)
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    id: str = "MountainCar-v0"
+    """Gymnasium id; the fast engine reproduces only MountainCar-v0's dynamics."""
+    max_episode_steps: int = 200
+    """Time limit of an episode (MountainCar-v0's own is 200)."""
+
+
+@dataclass(frozen=True)
+class ModalitySettings:
+    name: str = "fm0"
+    """Preset name (fm0 ... fm4, Table II) or a label for a custom channel list."""
+    channels: tuple[str, ...] = MODALITIES["fm0"]
+    """Feedback channels the agent observes, a subset of x, v, x_prev, v_prev, dx, dv."""
+
+    @property
+    def label(self) -> str:
+        """The preset's name, or the channels joined by '+' when they were overridden."""
+        return modality_label(self.name, self.channels)
+
+
+@dataclass(frozen=True)
+class DiscretizerSettings:
+    name: str = "uniform"
+    """Only a uniform grid exists today."""
+    bins: tuple[int, ...] = (10, 10)
+    """Bins per channel (a single int in the config applies to every channel)."""
+    bounds: str = "physical"
+    """'physical' (environment and dynamics bounds) or 'paper' (the paper code's doubled deltas)."""
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    name: str = "q_learning"
+    alpha: float = 0.1
+    """Learning rate, in (0, 1]."""
+    gamma: float = 0.95
+    """Discount, in [0, 1]."""
+    epsilon: float = 0.95
+    """Exploration probability of the first episode, in [0, 1]."""
+    epsilon_decay: float = 0.35
+    """Factor applied to epsilon after every episode, in (0, 1]."""
+    epsilon_min: float = 0.0
+    """Floor of epsilon, in [0, epsilon]."""
+    q_init: tuple[float, float] = (0.0, 2.0)
+    """Initial Q-values are uniform in [low, high): the paper's optimistic start."""
+    goal_reward: float = 0.0
+    """Target of the step that reaches the goal (no bootstrap)."""
+    max_table_mb: float = 256.0
+    """Budget of a dense table; above it 'auto' chooses a sparse one."""
+    table: str = "auto"
+    """'auto', 'dense' or 'sparse'."""
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    seed: int = 0
+    """Seeds the environment, the exploration stream and the initial Q-values."""
+    max_episodes: int = 10000
+    """Episodes at most."""
+    wins_to_solve: int = 10
+    """Consecutive wins that count as solved (the run stops there)."""
+    stats_every: int = 100
+    """Window of the min/mean/max reward series (the paper used 2)."""
+    record_every: int = 25
+    """Keep the trajectory of every k-th episode (and of the last one)."""
+    snapshot_episodes: tuple[int, ...] = (400, 800, 1200)
+    """Episodes after which a copy of the Q-table is kept for the figures."""
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    uri: str = "sqlite:///mlflow.db"
+    """MLflow tracking URI."""
+    experiment: str = "mcq"
+    """MLflow experiment name."""
+    enabled: bool = True
+    """Log the run to MLflow at all."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    env: EnvSettings = EnvSettings()
+    modality: ModalitySettings = ModalitySettings()
+    discretizer: DiscretizerSettings = DiscretizerSettings()
+    agent: AgentSettings = AgentSettings()
+    run: RunSettings = RunSettings()
+    engine: str = "gym"
+    """Which engine runs the loop: 'gym' (the reference, around the Gymnasium object)."""
+    tracking: TrackingSettings = TrackingSettings()
+
+    def grid(self) -> UniformGrid:
+        low, high = channel_bounds(self.modality.channels, self.discretizer.bounds)
+        return UniformGrid.build(low, high, self.discretizer.bins)
+
+    @property
+    def n_states(self) -> int:
+        n = 1
+        for b in self.discretizer.bins:
+            n *= b
+        return n
+
+    @property
+    def dense_table(self) -> bool:
+        """Whether the Q-table is dense (decided from ``agent.table`` and the budget)."""
+        if self.agent.table == "auto":
+            return dense_bytes(self.n_states) <= self.agent.max_table_mb * 2**20
+        return self.agent.table == "dense"
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (lists for tuples), the form logged and written as config.yaml."""
+        return _plain(asdict(self))
+
+
+def _plain(obj):
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """``{'agent': {'alpha': 0.1}}`` -> ``{'agent.alpha': 0.1}`` (lists stay values)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+# --- validation -----------------------------------------------------------------------
+
+def _section(d: Any, name: str, cls) -> dict:
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise ConfigError(name, d, f"expected a mapping with keys {', '.join(f.name for f in fields(cls))}")
+    allowed = [f.name for f in fields(cls)]
+    for k in d:
+        if k not in allowed:
+            raise ConfigError(f"{name}.{k}", d[k], f"unknown config key; allowed keys in '{name}': {', '.join(allowed)}")
+    return d
+
+
+def _number(key, value, lo=None, hi=None, lo_open=False, hi_open=False, what="") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(key, value, f"allowed: a finite number{what}")
+    ok = True
+    if lo is not None:
+        ok &= value > lo if lo_open else value >= lo
+    if hi is not None:
+        ok &= value < hi if hi_open else value <= hi
+    if not ok:
+        raise ConfigError(key, value, f"allowed: {what.strip(' ,') or 'in range'}")
+    return float(value)
+
+
+def _integer(key, value, minimum=None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(key, value, "allowed: an integer" + (f" >= {minimum}" if minimum is not None else ""))
+    if minimum is not None and value < minimum:
+        raise ConfigError(key, value, f"allowed: an integer >= {minimum}")
+    return int(value)
+
+
+def _choice(key, value, options) -> str:
+    if value not in options:
+        raise ConfigError(key, value, f"allowed: {', '.join(options)}")
+    return value
+
+
+def settings_from_dict(cfg: dict) -> Settings:
+    """Validate a resolved config dict and return :class:`Settings` (raises :class:`ConfigError`)."""
+    top = {f.name for f in fields(Settings)}
+    for k in cfg:
+        if k not in top:
+            raise ConfigError(k, cfg[k], f"unknown config key; allowed top-level keys: {', '.join(sorted(top))}")
+
+    e = _section(cfg.get("env"), "env", EnvSettings)
+    env = EnvSettings(
+        id=_choice("env.id", e.get("id", "MountainCar-v0"), ("MountainCar-v0",)),
+        max_episode_steps=_integer("env.max_episode_steps", e.get("max_episode_steps", 200), 1),
+    )
+
+    m = _section(cfg.get("modality"), "modality", ModalitySettings)
+    name = m.get("name", "fm0")
+    if not isinstance(name, str) or not name:
+        raise ConfigError("modality.name", name, f"allowed: {', '.join(MODALITIES)} or a label")
+    channels = m.get("channels", MODALITIES.get(name))
+    if channels is None:
+        raise ConfigError("modality.name", name, f"allowed: {', '.join(MODALITIES)} (or give modality.channels)")
+    if isinstance(channels, str) or not isinstance(channels, (list, tuple)) or len(channels) == 0:
+        raise ConfigError("modality.channels", channels, f"allowed: a non-empty list of {', '.join(CHANNELS)}")
+    for c in channels:
+        if c not in CHANNELS:
+            raise ConfigError("modality.channels", channels, f"unknown channel {c!r}; allowed: {', '.join(CHANNELS)}")
+    if len(set(channels)) != len(channels):
+        raise ConfigError("modality.channels", channels, "allowed: each channel at most once")
+    modality = ModalitySettings(name=name, channels=tuple(channels))
+
+    dz = _section(cfg.get("discretizer"), "discretizer", DiscretizerSettings)
+    _choice("discretizer.name", dz.get("name", "uniform"), ("uniform",))
+    bins = dz.get("bins", 10)
+    if isinstance(bins, (list, tuple)):
+        if len(bins) != len(channels):
+            raise ConfigError("discretizer.bins", bins, f"allowed: one int, or one per channel ({len(channels)})")
+        bins_t = tuple(_integer("discretizer.bins", b, 1) for b in bins)
+    else:
+        bins_t = (_integer("discretizer.bins", bins, 1),) * len(channels)
+    discretizer = DiscretizerSettings(
+        bins=bins_t, bounds=_choice("discretizer.bounds", dz.get("bounds", "physical"), tuple(BOUNDS_MODES))
+    )
+
+    a = _section(cfg.get("agent"), "agent", AgentSettings)
+    _choice("agent.name", a.get("name", "q_learning"), ("q_learning",))
+    epsilon = _number("agent.epsilon", a.get("epsilon", 0.95), 0, 1, what=", 0 <= epsilon <= 1")
+    q_init = a.get("q_init", [0.0, 2.0])
+    if not isinstance(q_init, (list, tuple)) or len(q_init) != 2:
+        raise ConfigError("agent.q_init", q_init, "allowed: [low, high] with low <= high")
+    q_lo = _number("agent.q_init", q_init[0])
+    q_hi = _number("agent.q_init", q_init[1])
+    if q_hi < q_lo:
+        raise ConfigError("agent.q_init", q_init, "allowed: [low, high] with low <= high")
+    agent = AgentSettings(
+        alpha=_number("agent.alpha", a.get("alpha", 0.1), 0, 1, lo_open=True, what=", 0 < alpha <= 1"),
+        gamma=_number("agent.gamma", a.get("gamma", 0.95), 0, 1, what=", 0 <= gamma <= 1"),
+        epsilon=epsilon,
+        epsilon_decay=_number(
+            "agent.epsilon_decay", a.get("epsilon_decay", 0.35), 0, 1, lo_open=True, what=", 0 < epsilon_decay <= 1"
+        ),
+        epsilon_min=_number("agent.epsilon_min", a.get("epsilon_min", 0.0), 0, epsilon, what=", 0 <= epsilon_min <= epsilon"),
+        q_init=(q_lo, q_hi),
+        goal_reward=_number("agent.goal_reward", a.get("goal_reward", 0.0)),
+        max_table_mb=_number("agent.max_table_mb", a.get("max_table_mb", 256.0), 0, None, lo_open=True, what=", > 0"),
+        table=_choice("agent.table", a.get("table", "auto"), TABLE_KINDS),
+    )
+
+    r = _section(cfg.get("run"), "run", RunSettings)
+    snaps = r.get("snapshot_episodes", [400, 800, 1200])
+    if not isinstance(snaps, (list, tuple)):
+        raise ConfigError("run.snapshot_episodes", snaps, "allowed: a list of episode numbers >= 1")
+    run = RunSettings(
+        seed=_integer("run.seed", r.get("seed", 0), 0),
+        max_episodes=_integer("run.max_episodes", r.get("max_episodes", 10000), 1),
+        wins_to_solve=_integer("run.wins_to_solve", r.get("wins_to_solve", 10), 1),
+        stats_every=_integer("run.stats_every", r.get("stats_every", 100), 1),
+        record_every=_integer("run.record_every", r.get("record_every", 25), 1),
+        snapshot_episodes=tuple(sorted({_integer("run.snapshot_episodes", s, 1) for s in snaps})),
+    )
+
+    engine = _choice("engine", cfg.get("engine", "gym"), ENGINES)
+
+    t = _section(cfg.get("tracking"), "tracking", TrackingSettings)
+    uri = t.get("uri", "sqlite:///mlflow.db")
+    if not isinstance(uri, str) or not uri:
+        raise ConfigError("tracking.uri", uri, "allowed: an MLflow tracking URI")
+    experiment = t.get("experiment", "mcq")
+    if not isinstance(experiment, str) or not experiment:
+        raise ConfigError("tracking.experiment", experiment, "allowed: a non-empty name")
+    enabled = t.get("enabled", True)
+    if not isinstance(enabled, bool):
+        raise ConfigError("tracking.enabled", enabled, "allowed: true, false")
+    tracking = TrackingSettings(uri=uri, experiment=experiment, enabled=enabled)
+
+    settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
+    if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:
+        need = dense_bytes(settings.n_states) / 2**20
+        raise ConfigError(
+            "agent.table", "dense",
+            f"a dense table of {settings.n_states} states needs {need:.0f} MB > agent.max_table_mb={agent.max_table_mb:g}; "
+            "allowed: sparse, auto, or a larger agent.max_table_mb",
+        )
+    return settings
