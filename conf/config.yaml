@@ -1,0 +1,27 @@
+# Root config of one training run. Groups: env, modality, discretizer, agent.
+# Every key is documented where its dataclass is declared (mcq/settings.py).
+defaults:
+  - env: mountain_car
+  - modality: fm0
+  - discretizer: uniform
+  - agent: q_learning
+  - _self_
+
+run:
+  seed: 0                 # seeds the environment, exploration and initial Q-values
+  max_episodes: 10000     # episodes at most
+  wins_to_solve: 10       # consecutive wins that count as solved; the run stops there
+  stats_every: 100        # window of the min/mean/max reward series (the paper used 2)
+  record_every: 25        # keep every k-th episode's trajectory (and the last one's)
+  snapshot_episodes: [400, 800, 1200]  # Q-table copies for the figures, clipped to the run
+
+engine: gym               # gym: the reference loop around the Gymnasium object
+
+tracking:
+  uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}  # MLflow store (relative to the launch dir)
+  experiment: mcq
+  enabled: true
+
+hydra:
+  job:
+    chdir: false

@@ -1,0 +1,131 @@
+"""The run's figures, as matplotlib Figures (the caller saves or logs them).
+
+Re-draws the paper's Fig. 2 (Q-table evolution) and Fig. 3 (trajectories) and adds the
+reward and epsilon curves. Uses the Agg backend: runs happen on machines with no screen.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+
+from mcq.channels import channel_bounds  # noqa: E402
+from mcq.metrics import episodes_to_solve, window_stats  # noqa: E402
+from mcq.projection import project_xv  # noqa: E402
+from mcq.result import RunResult  # noqa: E402
+
+__all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "run_figures"]
+
+GOAL_POSITION = 0.5
+ACTION_NAMES = ("0: left", "1: none", "2: right")
+_ACTION_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange"])
+
+
+def q_table_figure(result: RunResult) -> plt.Figure:
+    """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot."""
+    s = result.settings
+    low, high = channel_bounds(s.modality.channels, s.discretizer.bounds)
+    tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
+    fig, axes = plt.subplots(len(tables), 4, figsize=(15, 3.2 * len(tables)), squeeze=False, layout="constrained")
+    method = ""
+    for row, (ep, table) in enumerate(tables):
+        p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
+        method = p.method
+        vals = p.values
+        vmin, vmax = np.nanmin(vals) if np.isfinite(vals).any() else 0, np.nanmax(vals) if np.isfinite(vals).any() else 1
+        for a in range(3):
+            ax = axes[row, a]
+            im = ax.imshow(vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis")
+            ax.set_title(f"episode {ep}: Q(action {ACTION_NAMES[a]})", fontsize=9)
+            fig.colorbar(im, ax=ax, shrink=0.85)
+        greedy = np.where(np.isfinite(vals).all(axis=2), np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2), np.nan)
+        ax = axes[row, 3]
+        im = ax.imshow(greedy.T, origin="lower", aspect="auto", extent=p.extent, cmap=_ACTION_CMAP, vmin=-0.5, vmax=2.5)
+        ax.set_title(f"episode {ep}: greedy action", fontsize=9)
+        cb = fig.colorbar(im, ax=ax, ticks=[0, 1, 2], shrink=0.85)
+        cb.ax.set_yticklabels(["left", "none", "right"])
+        for a in range(4):
+            axes[row, a].set_xlabel(f"{p.axes[0]} (position units)")
+            axes[row, a].set_ylabel(f"{p.axes[1]} (position units / step)" if p.axes[1] != "-" else "(no velocity channel)")
+    fig.suptitle(
+        f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})", fontsize=11
+    )
+    return fig
+
+
+def trajectory_figure(result: RunResult) -> plt.Figure:
+    """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run."""
+    t = result.trajectories
+    k = t.episodes.size
+    parts = [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
+    fig, axes = plt.subplots(1, len(parts), figsize=(5 * len(parts), 4.2), squeeze=False, layout="constrained")
+    for j, idx in enumerate(parts):
+        ax = axes[0, j]
+        for i in idx:
+            x, v, _ = t.episode(i)
+            ax.plot(x, v, lw=0.6, alpha=0.6)
+            ax.plot(x[0], v[0], "o", color="black", ms=3)
+            ax.plot(x[-1], v[-1], "o", color="red", ms=3)
+        ax.axvline(GOAL_POSITION, color="red", lw=1.2, ls="--", label="goal x = 0.5")
+        ax.set_xlim(-1.25, 0.65)
+        ax.set_ylim(-0.075, 0.075)
+        ax.set_xlabel("x (position)")
+        ax.set_ylabel("v (velocity)")
+        if idx.size:
+            ax.set_title(f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]} ({idx.size} recorded)", fontsize=9)
+        ax.legend(loc="upper left", fontsize=8)
+    s = result.settings
+    fig.suptitle(
+        f"State trajectories, {s.modality.label}: every {s.run.record_every}th episode and the last "
+        "(start black, end red)",
+        fontsize=11,
+    )
+    return fig
+
+
+def reward_figure(result: RunResult) -> plt.Figure:
+    s = result.settings
+    eps = np.arange(1, result.episodes + 1)
+    fig, ax = plt.subplots(figsize=(9, 4.5), layout="constrained")
+    ax.plot(eps, result.rewards, lw=0.5, color="grey", alpha=0.6, label="episode reward")
+    steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
+    if steps.size:
+        ax.fill_between(steps, lo, hi, step="pre", alpha=0.2, color="tab:blue", label=f"min-max per {s.run.stats_every} episodes")
+        ax.plot(steps, mean, drawstyle="steps-pre", color="tab:blue", label=f"mean per {s.run.stats_every} episodes")
+    solve = episodes_to_solve(result.won, s.run.wins_to_solve)
+    if solve is not None:
+        ax.axvline(solve, color="tab:green", ls="--", label=f"solved at episode {solve}")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("reward (sum over the episode)")
+    ax.set_title(f"Reward per episode, {s.modality.label}")
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def epsilon_figure(result: RunResult) -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    ax.plot(np.arange(1, result.episodes + 1), result.epsilons, color="tab:purple")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("epsilon (probability of a random action)")
+    ax.set_title(f"Epsilon per episode (start {result.settings.agent.epsilon:g}, decay {result.settings.agent.epsilon_decay:g})")
+    return fig
+
+
+def run_figures(result: RunResult) -> dict[str, plt.Figure]:
+    """All figures of a run, by file name."""
+    return {
+        "q_table_evolution.png": q_table_figure(result),
+        "trajectories.png": trajectory_figure(result),
+        "reward.png": reward_figure(result),
+        "epsilon.png": epsilon_figure(result),
+    }
+
+
+def _bins(s) -> str:
+    b = s.discretizer.bins
+    return str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))

@@ -1,0 +1,63 @@
+"""Q-values seen on the x-v plane, whatever the modality.
+
+Fig. 2 of the paper shows each action's value over the (x, v) grid. With two channels that
+is the table itself. With more, each (x, v) cell holds many states (one per combination of
+the other channels' bins); the cell shows the mean over the states in it that the agent
+visited, since unvisited states still hold their random initial values and would only add
+noise. A modality without v (FM4) has a single v row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcq.q_table import QTableData
+
+__all__ = ["Projection", "project_xv"]
+
+
+@dataclass
+class Projection:
+    values: np.ndarray  # (n_x, n_v, 3), NaN where no visited state projects
+    axes: tuple[str, str]  # channel names on the two axes ('-' for an absent one)
+    extent: tuple[float, float, float, float]  # x_low, x_high, v_low, v_high
+    method: str  # how it was projected, for the figure title
+
+
+def project_xv(table: QTableData, channels, bins, low, high) -> Projection:
+    channels = list(channels)
+    bins = [int(b) for b in bins]
+    ix = channels.index("x") if "x" in channels else 0
+    iv = channels.index("v") if "v" in channels else (1 if len(channels) > 1 and ix != 1 else None)
+    nx = bins[ix]
+    nv = bins[iv] if iv is not None else 1
+    ext = (
+        float(low[ix]),
+        float(high[ix]),
+        float(low[iv]) if iv is not None else -1.0,
+        float(high[iv]) if iv is not None else 1.0,
+    )
+    axes = (channels[ix], channels[iv] if iv is not None else "-")
+    if len(channels) == 2 and table.full is not None:
+        vals = table.full.reshape(bins[0], bins[1], 3)
+        if ix == 1:
+            vals = vals.transpose(1, 0, 2)
+        return Projection(vals.astype(np.float64), axes, ext, "whole table")
+    cells = np.unravel_index(table.states, tuple(bins))
+    cx = cells[ix]
+    cv = cells[iv] if iv is not None else np.zeros_like(cx)
+    flat = cx * nv + cv
+    sums = np.zeros((nx * nv, 3))
+    counts = np.zeros(nx * nv)
+    np.add.at(sums, flat, table.values)
+    np.add.at(counts, flat, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vals = (sums / counts[:, None]).reshape(nx, nv, 3)
+    if len(channels) == 2:
+        method = "visited states"
+    else:
+        others = [c for i, c in enumerate(channels) if i not in (ix, iv)]
+        method = f"mean over visited states of {', '.join(others)}"
+    return Projection(vals, axes, ext, method)

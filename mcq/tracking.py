@@ -1,0 +1,195 @@
+"""MLflow logging of one training run: the edge where results become a tracked run.
+
+It talks to MLflow through ``MlflowClient`` (no global active run), so that many runs, a
+Hydra multirun or a study's nested trials can log from one process without stepping on each
+other. A run opened here is always closed: FINISHED when the block ends cleanly, KILLED on
+Ctrl-C, FAILED on any other exception, with what was logged before kept.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+
+import mcq
+from mcq.artifacts import write_episodes, write_q_table, write_trajectories
+from mcq.metrics import summary_metrics, window_stats
+from mcq.result import RunResult
+from mcq.settings import Settings, TrackingSettings, flatten
+
+__all__ = ["RunTracker", "run_name", "run_tags", "artifact_root", "git_commit"]
+
+_BATCH = 1000  # MLflow's limit of metrics per log_batch call
+_PARAM_BATCH = 100
+
+
+def run_name(s: Settings) -> str:
+    """Readable, deterministic run name: modality, key parameters, seed."""
+    b = s.discretizer.bins
+    bins = str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))
+    a = s.agent
+    return f"{s.modality.label}-b{bins}-a{a.alpha:g}-g{a.gamma:g}-d{a.epsilon_decay:g}-s{s.run.seed}"
+
+
+_GIT: list[str | None] = []
+
+
+def git_commit() -> str | None:
+    """Commit of the checkout mcq runs from, when it is one (asked once per process)."""
+    if not _GIT:
+        try:
+            out = subprocess.run(
+                ["git", "rev-parse", "HEAD"], cwd=Path(mcq.__file__).parent, capture_output=True, text=True, timeout=5
+            )
+            _GIT.append(out.stdout.strip() if out.returncode == 0 else None)
+        except (OSError, subprocess.SubprocessError):
+            _GIT.append(None)
+    return _GIT[0]
+
+
+def run_tags(s: Settings, engine: str) -> dict[str, str]:
+    tags = {"modality": s.modality.label, "engine": engine, "mcq.version": mcq.__version__}
+    commit = git_commit()
+    if commit:
+        tags["mlflow.source.git.commit"] = commit
+        tags["git_commit"] = commit
+    return tags
+
+
+def artifact_root(uri: str) -> str | None:
+    """Artifacts beside a SQLite store (``<db dir>/mlruns``), so a store in a folder is whole."""
+    parsed = urlparse(uri)
+    if parsed.scheme != "sqlite":
+        return None
+    path = uri[len("sqlite:///") :]
+    if not path or path == ":memory:":
+        return None
+    return (Path(path).resolve().parent / "mlruns").as_uri()
+
+
+def experiment_id(client, name: str, uri: str) -> str:
+    from mlflow.exceptions import MlflowException
+
+    exp = client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    try:
+        return client.create_experiment(name, artifact_location=artifact_root(uri))
+    except MlflowException:  # created meanwhile by a parallel worker
+        return client.get_experiment_by_name(name).experiment_id
+
+
+class RunTracker:
+    """Context manager around one MLflow run; ``log_result`` logs everything of a result."""
+
+    def __init__(
+        self,
+        tracking: TrackingSettings,
+        name: str,
+        params: dict,
+        tags: dict[str, str],
+        parent_run_id: str | None = None,
+        figures: bool = True,
+    ):
+        from mlflow.tracking import MlflowClient
+
+        self.client = MlflowClient(tracking_uri=tracking.uri)
+        self.uri = tracking.uri
+        self.figures = figures
+        exp = experiment_id(self.client, tracking.experiment, tracking.uri)
+        if parent_run_id:
+            tags = {**tags, "mlflow.parentRunId": parent_run_id}
+        self.run = self.client.create_run(exp, run_name=name, tags=tags)
+        self.run_id = self.run.info.run_id
+        self.timings: dict[str, float] = {}
+        from mlflow.entities import Param
+
+        items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
+        for i in range(0, len(items), _PARAM_BATCH):
+            self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
+
+    def __enter__(self) -> "RunTracker":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            status = "FINISHED"
+        elif issubclass(exc_type, KeyboardInterrupt):
+            status = "KILLED"
+        else:
+            status = "FAILED"
+            try:
+                self.client.set_tag(self.run_id, "error", f"{exc_type.__name__}: {exc}"[:5000])
+            except Exception:  # the store itself may be what failed
+                pass
+        self.client.set_terminated(self.run_id, status=status)
+        return False
+
+    def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
+        from mlflow.entities import Metric
+
+        ts = int(time.time() * 1000)
+        self._log([Metric(k, float(v), ts, step) for k, v in metrics.items()])
+
+    def _log(self, metrics) -> None:
+        for i in range(0, len(metrics), _BATCH):
+            self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
+
+    def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
+        """Summary metrics, series, arrays and figures of a finished training run."""
+        from mlflow.entities import Metric
+
+        t0 = time.perf_counter()
+        s = result.settings
+        summary = summary_metrics(result.rewards, result.lengths, result.won, s.run.wins_to_solve)
+        summary.update(
+            wall_seconds=wall_seconds,
+            steps_per_second=result.steps_total / result.train_seconds if result.train_seconds > 0 else 0.0,
+            states_visited=result.states_visited,
+            q_table_bytes=result.q_table_bytes,
+        )
+        ts = int(time.time() * 1000)
+        series = [Metric(k, float(v), ts, 0) for k, v in summary.items()]
+        eps = np.arange(1, result.episodes + 1)
+        series += [Metric("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards)]
+        series += [Metric("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons)]
+        steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
+        for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
+            series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+        self._log(series)
+        self.timings["metrics"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        import yaml
+
+        with tempfile.TemporaryDirectory() as tmp:
+            d = Path(tmp)
+            (d / "config.yaml").write_text(yaml.safe_dump(s.to_dict(), sort_keys=False))
+            write_episodes(result, d / "episodes.npz")
+            write_q_table(result, d / "q_table.npz")
+            write_trajectories(result, d / "trajectories.npz")
+            self.client.log_artifacts(self.run_id, str(d))
+        self.timings["artifacts"] = time.perf_counter() - t0
+
+        if self.figures:
+            t0 = time.perf_counter()
+            import matplotlib.pyplot as plt
+
+            from mcq.figures import run_figures
+
+            for fname, fig in run_figures(result).items():
+                self.client.log_figure(self.run_id, fig, f"figures/{fname}")
+                plt.close(fig)
+            self.timings["figures"] = time.perf_counter() - t0
+        return summary
+
+
+def _param_value(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return str(v)
