@@ -21,6 +21,7 @@ tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}  # MLflow store (relative to the launch dir)
   experiment: mcq
   enabled: true
+  tags: {}                # extra MLflow tags (experiment overlays set experiment: <name>)
 
 hydra:
   job:

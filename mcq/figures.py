@@ -14,7 +14,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from mcq.channels import channel_bounds  # noqa: E402
 from mcq.metrics import episodes_to_solve, window_stats  # noqa: E402
 from mcq.projection import project_xv  # noqa: E402
 from mcq.result import RunResult  # noqa: E402
@@ -29,7 +28,7 @@ _ACTION_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange"])
 def q_table_figure(result: RunResult) -> plt.Figure:
     """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot."""
     s = result.settings
-    low, high = channel_bounds(s.modality.channels, s.discretizer.bounds)
+    low, high = s.channel_bounds()
     tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
     fig, axes = plt.subplots(len(tables), 4, figsize=(15, 3.2 * len(tables)), squeeze=False, layout="constrained")
     method = ""

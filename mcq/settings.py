@@ -61,11 +61,14 @@ class ModalitySettings:
     """Preset name (fm0 ... fm4, Table II) or a label for a custom channel list."""
     channels: tuple[str, ...] = MODALITIES["fm0"]
     """Feedback channels the agent observes, a subset of x, v, x_prev, v_prev, dx, dv."""
+    bounds: tuple[tuple[str, float, float], ...] = ()
+    """Per-channel bounds that replace the discretizer's mode, e.g. ``{v: [-1.2, 0.6]}``
+    (how the paper code's FM4 squeezed velocity into position's bounds)."""
 
     @property
     def label(self) -> str:
         """The preset's name, or the channels joined by '+' when they were overridden."""
-        return modality_label(self.name, self.channels)
+        return modality_label(self.name, self.channels) if not self.bounds else self.name
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,8 @@ class TrackingSettings:
     """MLflow experiment name."""
     enabled: bool = True
     """Log the run to MLflow at all."""
+    tags: tuple[tuple[str, str], ...] = ()
+    """Extra MLflow tags of the run (an experiment overlay sets ``experiment: exp3``)."""
 
 
 @dataclass(frozen=True)
@@ -138,8 +143,16 @@ class Settings:
     """Which engine runs the loop: 'gym' (the reference, around the Gymnasium object)."""
     tracking: TrackingSettings = TrackingSettings()
 
-    def grid(self) -> UniformGrid:
+    def channel_bounds(self):
+        """Low and high bound of each channel: the bounds mode, then the modality's overrides."""
         low, high = channel_bounds(self.modality.channels, self.discretizer.bounds)
+        for name, lo, hi in self.modality.bounds:
+            i = self.modality.channels.index(name)
+            low[i], high[i] = lo, hi
+        return low, high
+
+    def grid(self) -> UniformGrid:
+        low, high = self.channel_bounds()
         return UniformGrid.build(low, high, self.discretizer.bins)
 
     @property
@@ -158,7 +171,10 @@ class Settings:
 
     def to_dict(self) -> dict:
         """Plain nested dict (lists for tuples), the form logged and written as config.yaml."""
-        return _plain(asdict(self))
+        d = _plain(asdict(self))
+        d["modality"]["bounds"] = {n: [lo, hi] for n, lo, hi in self.modality.bounds}
+        d["tracking"]["tags"] = dict(self.tracking.tags)
+        return d
 
 
 def _plain(obj):
@@ -249,7 +265,21 @@ def settings_from_dict(cfg: dict) -> Settings:
             raise ConfigError("modality.channels", channels, f"unknown channel {c!r}; allowed: {', '.join(CHANNELS)}")
     if len(set(channels)) != len(channels):
         raise ConfigError("modality.channels", channels, "allowed: each channel at most once")
-    modality = ModalitySettings(name=name, channels=tuple(channels))
+    overrides = m.get("bounds") or {}
+    if not isinstance(overrides, dict):
+        raise ConfigError("modality.bounds", overrides, "allowed: a mapping channel -> [low, high]")
+    bounds = []
+    for c, lh in overrides.items():
+        if c not in channels:
+            raise ConfigError(f"modality.bounds.{c}", lh, f"allowed: bounds only for this modality's channels ({', '.join(channels)})")
+        if not isinstance(lh, (list, tuple)) or len(lh) != 2:
+            raise ConfigError(f"modality.bounds.{c}", lh, "allowed: [low, high] with low < high")
+        lo = _number(f"modality.bounds.{c}", lh[0])
+        hi = _number(f"modality.bounds.{c}", lh[1])
+        if not lo < hi:
+            raise ConfigError(f"modality.bounds.{c}", lh, "allowed: [low, high] with low < high")
+        bounds.append((c, lo, hi))
+    modality = ModalitySettings(name=name, channels=tuple(channels), bounds=tuple(bounds))
 
     dz = _section(cfg.get("discretizer"), "discretizer", DiscretizerSettings)
     _choice("discretizer.name", dz.get("name", "uniform"), ("uniform",))
@@ -313,7 +343,12 @@ def settings_from_dict(cfg: dict) -> Settings:
     enabled = t.get("enabled", True)
     if not isinstance(enabled, bool):
         raise ConfigError("tracking.enabled", enabled, "allowed: true, false")
-    tracking = TrackingSettings(uri=uri, experiment=experiment, enabled=enabled)
+    tags = t.get("tags") or {}
+    if not isinstance(tags, dict):
+        raise ConfigError("tracking.tags", tags, "allowed: a mapping of tag name -> value")
+    tracking = TrackingSettings(
+        uri=uri, experiment=experiment, enabled=enabled, tags=tuple((str(k), str(v)) for k, v in tags.items())
+    )
 
     settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
     if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:

@@ -53,7 +53,7 @@ def git_commit() -> str | None:
 
 
 def run_tags(s: Settings, engine: str) -> dict[str, str]:
-    tags = {"modality": s.modality.label, "engine": engine, "mcq.version": mcq.__version__}
+    tags = {**dict(s.tracking.tags), "modality": s.modality.label, "engine": engine, "mcq.version": mcq.__version__}
     commit = git_commit()
     if commit:
         tags["mlflow.source.git.commit"] = commit
