@@ -73,13 +73,16 @@ def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -
                 if rng.random() < epsilon:
                     action = int(rng.integers(0, N_ACTIONS))
                 else:
-                    action = int(greedy_action(table.values, table.slot(state)))
+                    slot = table.slot(state)  # may grow the table: read .values after it
+                    action = int(greedy_action(table.values, slot))
                 if record:
                     acts.append(action)
                 ch, reward, terminated, truncated, _ = env.step(action)
                 nxt = grid_index(ch, low, bins, edges, scale)
-                target = td_target(table.values, table.slot(nxt), reward, terminated, gamma, goal)
-                td_update(table.values, table.slot(state), action, target, alpha)
+                next_slot = table.slot(nxt)
+                target = td_target(table.values, next_slot, reward, terminated, gamma, goal)
+                slot = table.slot(state)  # re-fetched: the lookup of nxt may have moved rows
+                td_update(table.values, slot, action, target, alpha)
                 state = nxt
                 total += reward
                 steps += 1
