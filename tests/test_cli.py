@@ -1,0 +1,81 @@
+"""``python -m mcq`` in real subprocesses."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from mcq.cli import main
+
+
+def _mcq(tmp_path, *args):
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    return subprocess.run(
+        [sys.executable, "-m", "mcq", *args], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300
+    )
+
+
+def _runs(uri):
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("mcq")
+    return [] if exp is None else client.search_runs([exp.experiment_id])
+
+
+def test_fm3_run_from_the_command_line(tmp_path):
+    p = _mcq(tmp_path, "modality=fm3", "agent.alpha=0.2", "run.max_episodes=50")
+    assert p.returncode == 0, p.stderr
+    assert "mcq: fm3 seed 0: not solved in 50 episodes" in p.stdout
+    assert "mlflow ui --backend-store-uri sqlite:///mlflow.db" in p.stdout
+    runs = _runs(f"sqlite:///{tmp_path / 'mlflow.db'}")  # the default store, in the launch folder
+    assert len(runs) == 1
+    r = runs[0]
+    assert r.info.status == "FINISHED" and r.data.params["agent.alpha"] == "0.2" and r.data.tags["modality"] == "fm3"
+    assert (tmp_path / "mlruns").is_dir()
+
+
+def test_multirun_logs_one_run_per_job(tmp_path):
+    p = _mcq(tmp_path, "-m", "run.seed=range(0,3)", "run.max_episodes=5", "tracking.uri=sqlite:///sweep.db")
+    assert p.returncode == 0, p.stderr
+    runs = _runs(f"sqlite:///{tmp_path / 'sweep.db'}")
+    assert sorted(r.data.params["run.seed"] for r in runs) == ["0", "1", "2"]
+    assert all(r.info.status == "FINISHED" for r in runs)
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["agent.alpha=1.5"], "agent.alpha=1.5 is not allowed; allowed: 0 < alpha <= 1"),
+        (["agent.gamma=2"], "agent.gamma=2"),
+        (["agent.epsilon=-1"], "agent.epsilon=-1"),
+        (["agent.epsilon_decay=0"], "agent.epsilon_decay=0"),
+        (["discretizer.bins=0"], "discretizer.bins=0"),
+        (["modality=fm9"], "modality=fm9 is not allowed; unknown modality; allowed: fm0, fm1, fm2, fm3, fm4"),
+        (["modality.channels=[x,speed]"], "unknown channel 'speed'"),
+        (["run.max_episodes=0"], "run.max_episodes=0"),
+        (["agent.foo=1"], "agent.foo=1 is not allowed; unknown config key; allowed keys in 'agent': name, alpha"),
+        (["+agent.foo=1"], "agent.foo=1 is not allowed; unknown config key"),
+        (["modality=fm3", "discretizer.bins=25", "agent.table=dense"], "agent.table=dense is not allowed"),
+        (["-m", "run.seed=0,1", "agent.alpha=0.1,7"], "agent.alpha=7"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_nothing_logged(tmp_path, monkeypatch, capsys, args, fragment):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("mcq: error: "), err
+    assert fragment in lines[0]
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+@pytest.mark.parametrize("args", [["agent.alpha=1.5"], ["agent.foo=1"]])
+def test_bad_input_in_a_real_process_exits_2_without_traceback(tmp_path, args):
+    p = _mcq(tmp_path, *args)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert p.stderr.strip().count("\n") == 0 and p.stderr.startswith("mcq: error: ")
+    assert "Traceback" not in p.stderr
+    assert not _runs(f"sqlite:///{tmp_path / 'mlflow.db'}")

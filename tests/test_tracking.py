@@ -1,0 +1,81 @@
+"""Tracked runs into a real MLflow store in a temporary folder, read back with MlflowClient."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mlflow.tracking import MlflowClient
+
+from mcq.artifacts import read_episodes, read_q_table, read_trajectories
+from mcq.cli import tracked_run
+from mcq.settings import settings_from_dict
+from mcq.tracking import RunTracker
+
+
+def _run(compose, uri, *overrides):
+    cfg = compose(f"tracking.uri={uri}", "engine=gym", *overrides)
+    return tracked_run(cfg, show_progress=False, echo=lambda *_: None)
+
+
+def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, tmp_path):
+    result, summary, run_id = _run(
+        compose, mlflow_uri, "run.max_episodes=60", "run.stats_every=20", "run.record_every=10",
+        "run.snapshot_episodes=[20,40]", "+tracking.tags.experiment=smoke",
+    )
+    client = MlflowClient(mlflow_uri)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    assert run.info.run_name == "fm0-b10-a0.1-g0.95-d0.35-s0"
+    p = run.data.params
+    assert p["agent.alpha"] == "0.1" and p["modality.name"] == "fm0" and p["run.max_episodes"] == "60"
+    assert p["modality.channels"] == "[x, v]" and p["engine"] == "gym"
+    t = run.data.tags
+    assert t["modality"] == "fm0" and t["engine"] == "gym" and t["mcq.version"] and t["experiment"] == "smoke"
+    m = run.data.metrics
+    for key in ("solved", "max_win_streak", "mean_reward_before_solve", "reward_min", "reward_mean", "reward_max",
+                "steps_total", "wall_seconds", "steps_per_second", "states_visited", "q_table_bytes"):
+        assert key in m, key
+    assert m["steps_total"] == result.steps_total and m["states_visited"] == result.states_visited
+    assert m["reward_mean"] == pytest.approx(result.rewards.mean())
+
+    rewards = client.get_metric_history(run_id, "episode_reward")
+    assert [x.step for x in rewards] == list(range(1, 61))
+    assert [x.value for x in rewards] == result.rewards.tolist()
+    assert [x.value for x in client.get_metric_history(run_id, "epsilon")] == result.epsilons.tolist()
+    win = client.get_metric_history(run_id, "window_reward_mean")
+    assert [x.step for x in win] == [20, 40, 60]
+    assert win[0].value == pytest.approx(result.rewards[:20].mean())
+
+    names = {a.path for a in client.list_artifacts(run_id)}
+    assert {"config.yaml", "episodes.npz", "q_table.npz", "trajectories.npz", "figures"} <= names
+    figs = {a.path for a in client.list_artifacts(run_id, "figures")}
+    assert figs == {f"figures/{n}" for n in ("q_table_evolution.png", "trajectories.png", "reward.png", "epsilon.png")}
+
+    local = Path(client.download_artifacts(run_id, "", str(tmp_path / "dl")))
+    eps = read_episodes(local / "episodes.npz")
+    assert np.array_equal(eps["reward"], result.rewards) and np.array_equal(eps["won"], result.won)
+    final, snaps = read_q_table(local / "q_table.npz")
+    assert final.equals(result.q_table) and sorted(snaps) == [20, 40]
+    assert read_trajectories(local / "trajectories.npz").equals(result.trajectories)
+    assert "alpha: 0.1" in (local / "config.yaml").read_text()
+    assert (local / "figures" / "trajectories.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fm3_run_projects_its_table_onto_x_v(compose, mlflow_uri):
+    _, _, run_id = _run(compose, mlflow_uri, "modality=fm3", "discretizer.bins=25", "run.max_episodes=8",
+                        "run.snapshot_episodes=[4]")
+    run = MlflowClient(mlflow_uri).get_run(run_id)
+    assert run.info.status == "FINISHED" and run.data.tags["modality"] == "fm3"
+    assert run.data.metrics["q_table_bytes"] < 2**26
+
+
+@pytest.mark.parametrize("exc, status", [(RuntimeError("boom"), "FAILED"), (KeyboardInterrupt(), "KILLED")])
+def test_a_run_that_raises_is_never_left_running(compose, mlflow_uri, exc, status):
+    s = settings_from_dict(compose(f"tracking.uri={mlflow_uri}"))
+    with pytest.raises(type(exc)):
+        with RunTracker(s.tracking, "x", s.to_dict(), {"modality": "fm0"}) as tracker:
+            tracker.log_metrics({"partial": 1.0})
+            raise exc
+    run = MlflowClient(mlflow_uri).get_run(tracker.run_id)
+    assert run.info.status == status
+    assert run.data.metrics["partial"] == 1.0 and run.data.params["agent.alpha"] == "0.1"
