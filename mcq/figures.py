@@ -94,8 +94,12 @@ def reward_figure(result: RunResult) -> plt.Figure:
     ax.plot(eps, result.rewards, lw=0.5, color="grey", alpha=0.6, label="episode reward")
     steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
     if steps.size:
-        ax.fill_between(steps, lo, hi, step="pre", alpha=0.2, color="tab:blue", label=f"min-max per {s.run.stats_every} episodes")
-        ax.plot(steps, mean, drawstyle="steps-pre", color="tab:blue", label=f"mean per {s.run.stats_every} episodes")
+        # each window spans (end - every, end]: draw it as a flat step over that span
+        xs = np.append(steps - s.run.stats_every, steps[-1])
+        w = s.run.stats_every
+        ax.fill_between(xs, np.append(lo, lo[-1]), np.append(hi, hi[-1]), step="post", alpha=0.2, color="tab:blue",
+                        label=f"min-max per {w} episodes")
+        ax.plot(xs, np.append(mean, mean[-1]), drawstyle="steps-post", color="tab:blue", label=f"mean per {w} episodes")
     solve = episodes_to_solve(result.won, s.run.wins_to_solve)
     if solve is not None:
         ax.axvline(solve, color="tab:green", ls="--", label=f"solved at episode {solve}")
