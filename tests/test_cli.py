@@ -79,3 +79,36 @@ def test_bad_input_in_a_real_process_exits_2_without_traceback(tmp_path, args):
     assert p.stderr.strip().count("\n") == 0 and p.stderr.startswith("mcq: error: ")
     assert "Traceback" not in p.stderr
     assert not _runs(f"sqlite:///{tmp_path / 'mlflow.db'}")
+
+
+def test_ctrl_c_ends_the_run_as_killed(tmp_path):
+    import signal
+    import time
+
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mcq", "engine=gym", "modality=fm3", "discretizer.bins=25", "run.max_episodes=10000"],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if (tmp_path / "mlflow.db").exists():
+                try:
+                    runs = _runs(uri)
+                except Exception:  # the store is still being created
+                    runs = []
+                if runs and runs[0].info.status == "RUNNING":
+                    break
+            time.sleep(0.3)
+        time.sleep(1.0)  # let training start
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    (run,) = _runs(uri)
+    assert run.info.status == "KILLED"
+    assert run.data.params["modality.name"] == "fm3"
