@@ -32,6 +32,10 @@ __all__ = [
 ENGINES = ("gym",)
 TABLE_KINDS = ("auto", "dense", "sparse")
 
+#: Top-level keys only experiment overlays (conf/experiment/) set: they steer Hydra's sweep,
+#: not the run, so they are checked here but are not part of :class:`Settings`.
+OVERLAY_KEYS = ("seeds",)
+
 
 class ConfigError(ValueError):
     """A config value is not allowed; the message names key, value and what is allowed."""
@@ -240,10 +244,12 @@ def _choice(key, value, options) -> str:
 
 def settings_from_dict(cfg: dict) -> Settings:
     """Validate a resolved config dict and return :class:`Settings` (raises :class:`ConfigError`)."""
-    top = {f.name for f in fields(Settings)}
+    top = {f.name for f in fields(Settings)} | set(OVERLAY_KEYS)
     for k in cfg:
         if k not in top:
             raise ConfigError(k, cfg[k], f"unknown config key; allowed top-level keys: {', '.join(sorted(top))}")
+    if "seeds" in cfg:
+        _integer("seeds", cfg["seeds"], 1)
 
     e = _section(cfg.get("env"), "env", EnvSettings)
     env = EnvSettings(

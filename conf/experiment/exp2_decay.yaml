@@ -1,0 +1,33 @@
+# @package _global_
+# Experiment 2 of the paper: epsilon decay over a wide range (its Figs. 5-7), FM0 with
+# alpha 0.1, gamma 0.95, starting epsilon 0.95 and 10 bins. 0.35 is the largest decay of
+# Experiment 1 and the paper's winner; 0.5 to 0.999 are the "additional values" whose
+# epsilon stays meaningful over a run (0.999 still explores at episode 1,000).
+#
+#   python -m mcq -m +experiment=exp2                 # 6 decays x 20 seeds
+#   python -m mcq.report experiment=exp2
+defaults:
+  - override /modality: fm0
+
+seeds: 20   # seeds per configuration: run.seed sweeps range(0, seeds)
+
+discretizer:
+  bins: 10
+
+agent:
+  alpha: 0.1
+  gamma: 0.95
+  epsilon: 0.95
+
+run:
+  max_episodes: 10000
+
+tracking:
+  tags:
+    experiment: exp2
+
+hydra:
+  sweeper:
+    params:
+      agent.epsilon_decay: 0.35,0.5,0.9,0.95,0.99,0.999
+      run.seed: range(0,${seeds})
