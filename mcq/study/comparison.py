@@ -1,0 +1,154 @@
+"""The best of several modality studies side by side: the question the paper could not answer.
+
+Each modality's study (of one definition) has its own best parameters; the comparison sets
+their scores next to each other and next to the paper's shared parameters on the same seeds,
+as a table and a figure, logged to MLflow as one run. It trains nothing: everything comes
+from the studies in the storage.
+"""
+
+from __future__ import annotations
+
+import time
+
+from mcq.settings import ConfigError, TrackingSettings
+from mcq.study.definition import StudyDefinition
+from mcq.study.summary import best_trial, fmt, seed_values, state_counts
+
+__all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure", "compare_studies"]
+
+
+class ModalityBest:
+    def __init__(self, modality: str, study, defn: StudyDefinition):
+        from mcq.study.baseline import stored_baseline
+
+        self.modality = modality
+        self.study = study
+        self.counts = state_counts(study)
+        self.best = best_trial(study)
+        self.params = defn.space.from_optuna(self.best.params) if self.best else {}
+        self.seeds = seed_values(self.best.user_attrs, defn.seeds) if self.best else []
+        run_cfg = study.user_attrs.get("mcq.run_config")
+        self.baseline = stored_baseline(study, defn, run_cfg) if run_cfg else None
+
+    @property
+    def value(self) -> float | None:
+        return self.best.value if self.best else None
+
+
+def load_bests(url: str, defn: StudyDefinition, modalities) -> list[ModalityBest]:
+    import optuna
+
+    from mcq.study.storage import shown_url, sqlite_path
+
+    path = sqlite_path(url)
+    if path is not None and not path.exists():
+        raise ConfigError("study.storage", url, f"no study storage at {path}; run the studies first")
+    names = set(optuna.get_all_study_names(url))
+    out = []
+    for m in modalities:
+        name = f"{defn.definition}-{m}"
+        if name not in names:
+            there = ", ".join(sorted(names)) or "none"
+            raise ConfigError("study.compare", m, f"no study '{name}' in {shown_url(url)}; studies there: {there}")
+        out.append(ModalityBest(m, optuna.load_study(study_name=name, storage=url), defn))
+    return out
+
+
+def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
+    labels = [p.label for p in defn.space.params]
+    head = ["modality", "trials c/p/f", "best", "paper", "best/paper", "solved", "paper solved", *labels]
+    rows = []
+    for b in bests:
+        c = b.counts
+        paper = b.baseline.value if b.baseline else None
+        solved = f"{sum(1 for r in b.seeds if r and r['solved'])}/{sum(1 for r in b.seeds if r)}" if b.best else "-"
+        p_solved = f"{sum(1 for r in b.baseline.seeds if r['solved'])}/{len(b.baseline.seeds)}" if b.baseline else "-"
+        rows.append([
+            b.modality, f"{c['COMPLETE']}/{c['PRUNED']}/{c['FAIL']}",
+            fmt(b.value) if b.value is not None else "-", fmt(paper) if paper is not None else "-",
+            f"{b.value / paper:.3f}" if (b.value is not None and paper) else "-",
+            solved, p_solved, *(fmt(b.params.get(k, "-")) for k in labels),
+        ])
+    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+    lines = ["  ".join(str(v).ljust(w) for v, w in zip(r, widths)).rstrip() for r in [head, *rows]]
+    return (
+        f"comparison of '{defn.definition}' studies: objective = {defn.objective.statistic} episodes_to_solve "
+        f"over seeds {','.join(map(str, defn.seeds))} (paper: the shared fixed parameters, same seeds)\n" + "\n".join(lines)
+    )
+
+
+def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from optuna.trial import TrialState
+
+    fig, (ax, hist) = plt.subplots(1, 2, figsize=(13, 5))
+    x = np.arange(len(bests))
+    w = 0.38
+    for i, b in enumerate(bests):
+        if b.value is not None:
+            ax.bar(i - w / 2, b.value, w, color="tab:blue", label="tuned (best trial)" if i == 0 else None)
+            vals = [r["value"] for r in b.seeds if r]
+            ax.scatter(np.full(len(vals), i - w / 2), vals, color="k", s=12, zorder=3)
+        if b.baseline is not None:
+            ax.bar(i + w / 2, b.baseline.value, w, color="tab:grey", label="paper's parameters" if i == 0 else None)
+            vals = [r["value"] for r in b.baseline.seeds]
+            ax.scatter(np.full(len(vals), i + w / 2), vals, color="k", s=12, zorder=3)
+        done = b.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if done:
+            done = sorted(done, key=lambda t: t.number)
+            hist.step([t.number for t in done], np.minimum.accumulate([t.value for t in done]), where="post", label=b.modality)
+    ax.set_xticks(x, [b.modality for b in bests])
+    ax.set_ylabel(f"{defn.objective.statistic} episodes to solve (dots: seeds)")
+    ax.set_title("each modality tuned on its own vs the paper's shared parameters")
+    ax.legend()
+    hist.set_xlabel("trial")
+    hist.set_ylabel("best objective so far")
+    hist.set_title("optimisation history")
+    hist.legend()
+    fig.tight_layout()
+    return fig
+
+
+def compare_studies(url: str, defn: StudyDefinition, modalities, tracking: TrackingSettings | None, settings, echo=print) -> str | None:
+    """Print the comparison; log it to MLflow when tracking is on (returns the run id)."""
+    bests = load_bests(url, defn, modalities)
+    table = comparison_table(bests, defn)
+    echo(table)
+    if tracking is None:
+        return None
+    import matplotlib.pyplot as plt
+    from mlflow.entities import Metric
+    from mlflow.tracking import MlflowClient
+
+    from mcq.study.storage import shown_url
+    from mcq.study.tracking import mlflow_name
+    from mcq.tracking import experiment_id, run_tags
+
+    client = MlflowClient(tracking_uri=tracking.uri)
+    exp = experiment_id(client, tracking.experiment, tracking.uri)
+    tags = {
+        **{k: v for k, v in run_tags(settings, settings.engine).items() if k not in ("modality", "engine")},
+        "mcq.kind": "study-comparison", "study.definition": defn.definition,
+        "optuna.storage": shown_url(url), "modalities": ",".join(modalities),
+        "optuna.studies": ",".join(b.study.study_name for b in bests),
+    }
+    run = client.create_run(exp, run_name=f"compare-{defn.definition}", tags=tags)
+    ts = int(time.time() * 1000)
+    metrics = []
+    for b in bests:
+        if b.value is not None:
+            metrics.append(Metric(mlflow_name(f"best_value.{b.modality}"), float(b.value), ts, 0))
+        if b.baseline is not None:
+            metrics.append(Metric(mlflow_name(f"paper_value.{b.modality}"), float(b.baseline.value), ts, 0))
+    client.log_batch(run.info.run_id, metrics=metrics)
+    client.log_text(run.info.run_id, table + "\n", "comparison.txt")
+    fig = comparison_figure(bests, defn)
+    client.log_figure(run.info.run_id, fig, "figures/comparison.png")
+    plt.close(fig)
+    client.set_terminated(run.info.run_id, "FINISHED")
+    echo(f"mcq.study: comparison logged as MLflow run {run.info.run_id} in experiment '{tracking.experiment}'")
+    return run.info.run_id

@@ -1,0 +1,255 @@
+"""MLflow for a study: one parent run per study, one nested child run per trial.
+
+Per trial the cost must stay small next to training (a study's wall time must not be spent
+tracking), so a child run is written once, after its trial ended, in three calls: create (with
+its tags), one batch (params, per-seed metrics), terminate. Nothing is written while a trial
+trains, so a killed worker leaves no RUNNING child behind; the trials whose child is missing
+(killed, interrupted, failed as stale) are logged by :func:`log_missing_trials` when an
+invocation ends. The parent run's id is kept in the Optuna study, so every invocation and
+every machine that resumes the study logs into the same parent.
+
+Uses ``MlflowClient`` only, as :mod:`mcq.tracking` does: no global active run, so worker
+processes and threads cannot step on each other.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import time
+import warnings
+from datetime import datetime
+
+from mcq.settings import Settings, TrackingSettings, flatten
+from mcq.study.definition import StudyDefinition
+from mcq.study.search_space import SearchSpace
+from mcq.tracking import experiment_id, run_tags
+
+__all__ = [
+    "mlflow_name",
+    "TrialLogger",
+    "open_parent",
+    "log_missing_trials",
+    "finish_parent",
+    "study_figures",
+]
+
+_PARAM_BATCH = 100
+_STATUS = {"COMPLETE": "FINISHED", "PRUNED": "FINISHED", "FAIL": "FAILED"}
+
+
+def mlflow_name(label: str) -> str:
+    """MLflow names allow only word characters and ``./- :``: ``agent.q_init[1]`` -> ``agent.q_init.1``."""
+    return re.sub(r"[^\w./\- :]", "_", label.replace("[", ".").replace("]", ""))
+
+
+def _ms(dt: datetime | None) -> int | None:
+    return int(dt.timestamp() * 1000) if dt is not None else None
+
+
+def _parent_attr(tracking: TrackingSettings) -> str:
+    key = hashlib.sha256(f"{tracking.uri}|{tracking.experiment}".encode()).hexdigest()[:12]
+    return f"mlflow_parent_run.{key}"
+
+
+class TrialLogger:
+    """Writes a finished trial as a child run; ``seconds`` is the time it has spent doing so."""
+
+    def __init__(self, tracking: TrackingSettings, parent_run_id: str, study_name: str, space: SearchSpace, tags: dict):
+        from mlflow.tracking import MlflowClient
+
+        started = time.perf_counter()
+        self.client = MlflowClient(tracking_uri=tracking.uri)
+        self.experiment = experiment_id(self.client, tracking.experiment, tracking.uri)
+        self.parent = parent_run_id
+        self.study_name = study_name
+        self.space = space
+        self.tags = tags
+        self.seconds = time.perf_counter() - started
+
+    def log(self, trial) -> None:
+        from mlflow.entities import Metric, Param, RunTag
+
+        started = time.perf_counter()
+        state = trial.state.name
+        tags = {
+            **self.tags,
+            "mlflow.parentRunId": self.parent,
+            "optuna.study": self.study_name,
+            "optuna.trial": str(trial.number),
+            "optuna.state": state,
+        }
+        attrs = trial.user_attrs
+        if attrs.get("error"):
+            tags["error"] = str(attrs["error"])[:5000]
+        elif state == "FAIL":
+            tags["error"] = "no heartbeat within the grace period: its worker was killed or lost"
+        if attrs.get("worker"):
+            tags["worker"] = str(attrs["worker"])
+        run = self.client.create_run(
+            self.experiment, start_time=_ms(trial.datetime_start), tags=tags, run_name=f"{self.study_name}-t{trial.number:04d}"
+        )
+        run_id = run.info.run_id
+        ts = _ms(trial.datetime_complete) or int(time.time() * 1000)
+        params = [Param(mlflow_name(k), str(v)) for k, v in self.space.from_optuna(trial.params).items()]
+        metrics = []
+        seeds = sorted((v for k, v in attrs.items() if k.startswith("seed.")), key=lambda r: r["seed"])
+        for r in seeds:
+            step = int(r["seed"])
+            metrics += [
+                Metric("seed_episodes_to_solve", float(r["value"]), ts, step),
+                Metric("seed_solved", 1.0 if r["solved"] else 0.0, ts, step),
+                Metric("seed_train_seconds", float(r["train_seconds"]), ts, step),
+            ]
+        metrics.append(Metric("seeds_done", float(len(seeds)), ts, 0))
+        if trial.value is not None:
+            metrics.append(Metric("objective", float(trial.value), ts, 0))
+        self.client.log_batch(run_id, metrics=metrics, params=params, tags=[RunTag("engine", seeds[0]["engine"])] if seeds else [])
+        self.client.set_terminated(run_id, status=_STATUS.get(state, "FAILED"), end_time=ts)
+        self.seconds += time.perf_counter() - started
+
+
+def open_parent(
+    tracking: TrackingSettings, study, defn: StudyDefinition, raw_study: dict, run_cfg: dict, settings: Settings, storage_shown: str
+) -> tuple[str, bool]:
+    """The study's parent run, created or reopened (RUNNING); returns (run id, created).
+
+    Call it under the study lock, so that two invocations starting together share one parent.
+    """
+    import yaml
+    from mlflow.entities import Param
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=tracking.uri)
+    attr = _parent_attr(tracking)
+    run_id = study.user_attrs.get(attr)
+    tags = {
+        **run_tags(settings, "study"),
+        "mcq.kind": "study",
+        "optuna.study": study.study_name,
+        "optuna.storage": storage_shown,
+        "study.definition": defn.definition,
+        "study.sampler": defn.sampler.name,
+        "study.pruner": defn.pruner.name,
+        "study.n_trials": str(defn.n_trials),
+    }
+    if run_id:
+        try:
+            client.get_run(run_id)
+        except MlflowException:
+            run_id = None
+    if run_id:
+        client.update_run(run_id, status="RUNNING")
+        for k, v in tags.items():
+            client.set_tag(run_id, k, v)
+        return run_id, False
+    exp = experiment_id(client, tracking.experiment, tracking.uri)
+    run = client.create_run(exp, run_name=study.study_name, tags=tags)
+    run_id = run.info.run_id
+    params = {**{f"study.{k}": v for k, v in flatten(_plain_definition(raw_study)).items()}, **flatten(run_cfg)}
+    items = [Param(mlflow_name(k), _value(v)[:6000]) for k, v in params.items()]
+    for i in range(0, len(items), _PARAM_BATCH):
+        client.log_batch(run_id, params=items[i : i + _PARAM_BATCH])
+    client.log_text(run_id, yaml.safe_dump(_plain_definition(raw_study), sort_keys=False), "study.yaml")
+    client.log_text(run_id, yaml.safe_dump(run_cfg, sort_keys=False), "config.yaml")
+    study.set_user_attr(attr, run_id)
+    return run_id, True
+
+
+def _plain_definition(raw: dict) -> dict:
+    from mcq.study.definition import DEFINITION_KEYS
+
+    return {k: raw[k] for k in DEFINITION_KEYS if k in raw}
+
+
+def _value(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return str(v)
+
+
+def log_missing_trials(logger: TrialLogger, study) -> int:
+    """Log the finished trials that have no child run yet (killed, interrupted, stale); returns how many."""
+    from optuna.trial import TrialState
+
+    client = logger.client
+    have: set[str] = set()
+    token = None
+    while True:
+        page = client.search_runs(
+            [logger.experiment], filter_string=f"tags.`mlflow.parentRunId` = '{logger.parent}'", max_results=1000, page_token=token
+        )
+        have.update(r.data.tags.get("optuna.trial", "") for r in page)
+        token = page.token
+        if not token:
+            break
+    finished = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL))
+    missing = [t for t in finished if str(t.number) not in have]
+    for t in missing:
+        logger.log(t)
+    return len(missing)
+
+
+def study_figures(study) -> dict:
+    """Optuna's own matplotlib figures of the study; a figure that cannot be drawn yet is skipped."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import numpy as np
+    import optuna.visualization.matplotlib as ovm
+    from optuna.exceptions import ExperimentalWarning
+
+    out = {}
+    for name, fn in (
+        ("optimization_history", ovm.plot_optimization_history),
+        ("param_importances", ovm.plot_param_importances),
+        ("slice", ovm.plot_slice),
+    ):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExperimentalWarning)
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                ax = fn(study)
+            except Exception as exc:  # e.g. importances need two complete trials
+                out[name] = exc
+                continue
+            fig = np.atleast_1d(ax).flat[0].figure
+            fig.set_size_inches(max(fig.get_size_inches()[0], 8), max(fig.get_size_inches()[1], 5))
+            fig.tight_layout()
+        out[name] = fig
+    return out
+
+
+def finish_parent(
+    tracking: TrackingSettings,
+    run_id: str,
+    study,
+    metrics: dict[str, float],
+    tags: dict[str, str],
+    texts: dict[str, str],
+    figures: bool,
+    status: str,
+) -> None:
+    """Final numbers, best parameters, tables and Optuna's figures of the parent run; then close it."""
+    import matplotlib.pyplot as plt
+    from mlflow.entities import Metric, RunTag
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=tracking.uri)
+    ts = int(time.time() * 1000)
+    client.log_batch(
+        run_id,
+        metrics=[Metric(k, float(v), ts, 0) for k, v in metrics.items()],
+        tags=[RunTag(mlflow_name(k), str(v)[:5000]) for k, v in tags.items()],
+    )
+    for name, text in texts.items():
+        client.log_text(run_id, text, name)
+    if figures:
+        for name, fig in study_figures(study).items():
+            if isinstance(fig, Exception):
+                client.set_tag(run_id, f"figure_skipped.{name}", str(fig)[:500])
+                continue
+            client.log_figure(run_id, fig, f"figures/{name}.png")
+            plt.close(fig)
+    client.set_terminated(run_id, status=status)
