@@ -12,11 +12,11 @@
 #     decay improved the agent's performance", so each best value is the end of its range;
 #   - Section III-C: "the largest value of epsilon decay tested in Experiment 1 was 0.35".
 # Hence 10 the smallest bins and 0.2, 0.95, 0.35 the largest alpha, gamma and decay; the
-# other values (bins 15 and 20, alpha 0.1 as in Experiments 2-3, gamma 0.9, decay 0.2) are
-# our choice, kept to two or three per parameter so that 20 seeds of every combination
-# (24 configurations) stay affordable. max_episodes 10,000 as in Experiment 3.
+# other values (bins 20, alpha 0.1 as in Experiments 2-3, gamma 0.9, decay 0.2) are our
+# choice, two per parameter so that 20 seeds of every combination (16 configurations) stay
+# affordable. max_episodes 10,000 as in Experiment 3.
 #
-#   python -m mcq -m +experiment=exp1                 # 24 configurations x 20 seeds
+#   python -m mcq -m +experiment=exp1                 # 16 configurations x 20 seeds
 #   python -m mcq.report experiment=exp1
 defaults:
   - override /modality: fm0
@@ -36,7 +36,7 @@ tracking:
 hydra:
   sweeper:
     params:
-      discretizer.bins: 10,15,20
+      discretizer.bins: 10,20
       agent.alpha: 0.1,0.2
       agent.gamma: 0.9,0.95
       agent.epsilon_decay: 0.2,0.35

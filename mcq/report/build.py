@@ -1,0 +1,299 @@
+"""Assemble the report of one experiment: runs in, tables, figures and verdicts out.
+
+Which sections an experiment gets follows from what varies between its configurations,
+not from its name: a modality sweep gets the modality figures, comparisons and the
+trajectory measure; a decay sweep the epsilon and decay figures; a grid of learning
+parameters the Fig. 4 summary. Only the paper's claims are tied to the experiment names
+(exp1, exp2, exp3), because that is where the paper drew them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import mcq
+from mcq.greedy_rollout import EVAL_STARTS, greedy_trajectories
+from mcq.report.claims import Claim, Rules, paper_claims
+from mcq.report.records import Configuration, RunRecord, configurations, varying_keys
+from mcq.report.runs import RunStore
+from mcq.statistics import ConfigStats, compare, config_stats, holm
+from mcq.trajectory_similarity import Similarity, similarity, visitation
+
+__all__ = ["Report", "ReportError", "build_report", "PAPER_FIG10", "GRID_PARAMS"]
+
+#: The modalities of the paper's Fig. 10 (FM4 was left out there: it had not solved).
+PAPER_FIG10 = ("fm0", "fm1", "fm2", "fm3")
+#: The learning parameters of Experiment 1's grid.
+GRID_PARAMS = ("bins", "alpha", "gamma", "decay")
+
+
+class ReportError(ValueError):
+    """Bad report input; the message names key, value and what is allowed (one line)."""
+
+    def __init__(self, key: str, value, allowed: str):
+        super().__init__(f"{key}={value} is not allowed; {allowed}")
+
+
+@dataclass
+class Figure:
+    file: str
+    title: str
+    caption: str
+
+
+@dataclass
+class Report:
+    experiment: str
+    uri: str
+    runs: int
+    configurations: list[str]
+    varying: list[str]
+    table: list[dict]
+    comparisons: list[dict]
+    similarity: list[dict]
+    claims: list[Claim]
+    tuned: dict
+    figures: list[Figure] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    generated: str = ""
+    mcq_version: str = mcq.__version__
+    commits: list[str] = field(default_factory=list)
+    rules: Rules = Rules()
+
+    def to_json(self) -> dict:
+        def clean(o):
+            if isinstance(o, float):
+                return None if math.isnan(o) else ("inf" if math.isinf(o) else o)
+            if isinstance(o, dict):
+                return {str(k): clean(v) for k, v in o.items()}
+            if isinstance(o, (list, tuple)):
+                return [clean(v) for v in o]
+            return o
+
+        return clean(asdict(self))
+
+
+def _stats_row(c: Configuration, seed: int = 0) -> dict:
+    s: ConfigStats = config_stats(
+        c.column("episodes_to_solve"), c.column("max_win_streak"), c.column("mean_reward_before_solve"), seed=seed
+    )
+    return {"configuration": c.label, **{k: c.config[k] for k in c.values}, **asdict(s)}
+
+
+def _panels(configs: list[Configuration], by: str | None) -> dict[str, list[Configuration]]:
+    if by is None:
+        return {"all configurations": configs}
+    out: dict[str, list[Configuration]] = {}
+    for c in configs:
+        out.setdefault(f"{by} {c.config[by]}", []).append(c)
+    return out
+
+
+def _comparisons(panels: dict[str, list[Configuration]], key: str) -> list[dict]:
+    """Every pair of configurations in a panel: two-sided Mann-Whitney U, Holm within the panel."""
+    rows = []
+    for panel, configs in panels.items():
+        pairs = [(a, b) for i, a in enumerate(configs) for b in configs[i + 1 :]]
+        tests = [compare(a.column("episodes_to_solve"), b.column("episodes_to_solve"), "two-sided",
+                         (str(a.config[key]), str(b.config[key]))) for a, b in pairs]
+        adjusted = holm([t.p_value for t in tests]) if tests else []
+        for t, p_adj in zip(tests, adjusted):
+            rows.append({"panel": panel, **asdict(t), "p_holm": float(p_adj)})
+    return rows
+
+
+def _choose_run(configs: list[Configuration], experiment: str, seed: int | None) -> RunRecord:
+    """The run of Figs. 2-3: the paper drew them at decay 0.99, so exp2 uses that decay."""
+    c = next((c for c in configs if experiment == "exp2" and float(c.config["decay"]) == 0.99), configs[0])
+    if seed is None:
+        return c.runs[0]
+    for r in c.runs:
+        if r.seed == seed:
+            return r
+    raise ReportError("seed", seed, f"allowed: a seed of {c.label}: {', '.join(str(r.seed) for r in c.runs)}")
+
+
+def _save(fig, out: Path, name: str) -> str:
+    import matplotlib.pyplot as plt
+
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "figures" / name, dpi=110)
+    plt.close(fig)
+    return f"figures/{name}"
+
+
+def _rollouts(store: RunStore, configs: list[Configuration], by: str | None, log) -> dict:
+    """Greedy episodes from the final table of every solved run, by (bins, modality)."""
+    out: dict[tuple[str, str], list] = {}
+    for c in configs:
+        for r in c.runs:
+            if not r.solved:
+                continue
+            final, _ = store.q_table(r)
+            traj, _ = greedy_trajectories(r.settings, final, EVAL_STARTS)
+            out.setdefault((str(c.config["bins"]), str(c.config["modality"])), []).append(traj)
+    log(f"greedy rollouts: {sum(len(v) for v in out.values())} solved agents x {len(EVAL_STARTS)} starts")
+    return out
+
+
+def _similarities(rollouts: dict, levels: list[str], modalities: list[str], rules: Rules, only=None):
+    """Per bins level: the comparison of modalities with enough solved agents, and who was left out."""
+    out = {}
+    for b in levels:
+        names = [m for m in modalities if only is None or m in only]
+        enough = [m for m in names if len(rollouts.get((b, m), [])) >= rules.min_solved]
+        left = [m for m in names if m not in enough]
+        hists = {m: [visitation(t.x, t.v) for t in rollouts[(b, m)]] for m in enough}
+        out[b] = (similarity(hists) if len(enough) >= 2 else None, left)
+    return out
+
+
+def build_report(
+    store: RunStore,
+    experiment: str,
+    out: Path,
+    rules: Rules = Rules(),
+    seed: int | None = None,
+    tuned: dict | None = None,
+    log=print,
+) -> Report:
+    """Read the runs tagged ``experiment``, compute everything and write ``out`` (HTML, PNGs, JSON)."""
+    from mcq.figures import q_table_figure, trajectory_figure
+    from mcq.report import figures as rf
+    from mcq.report.html import render
+
+    runs = store.tagged("experiment", experiment)
+    if not runs:
+        known = store.tag_values("experiment")
+        raise ReportError(
+            "experiment", experiment,
+            f"no finished runs tagged experiment={experiment} in {store.uri}; allowed: "
+            + (", ".join(known) if known else "none yet (run e.g. python -m mcq -m +experiment=exp3)"),
+        )
+    log(f"reading {len(runs)} runs tagged experiment={experiment}")
+    records = [store.record(r) for r in runs]
+    configs = configurations(records)
+    varying = varying_keys(records)
+    used = sum(len(c.runs) for c in configs)
+    notes = []
+    if used < len(records):
+        notes.append(f"{len(records) - used} runs repeat a (configuration, seed) logged later and were left out.")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    figs: list[Figure] = []
+
+    chosen = _choose_run(configs, experiment, seed)
+    result = store.result(chosen)
+    c0 = next(c for c in configs if chosen in c.runs)
+    what = f"{c0.label}, seed {chosen.seed}" if c0.values else f"seed {chosen.seed}"
+    figs.append(Figure(_save(q_table_figure(result), out, "fig2_q_table.png"), "Fig. 2: Q-table evolution",
+                       f"One chosen run ({what}): each action's Q-value and the greedy action over x-v at the snapshot episodes and at the end."))
+    figs.append(Figure(_save(trajectory_figure(result), out, "fig3_trajectories.png"), "Fig. 3: trajectories of one run",
+                       f"The recorded episodes of the same run ({what}) in thirds of the run."))
+
+    modality_sweep = "modality" in varying
+    decay_sweep = varying == ["decay"]
+    grid = len([k for k in GRID_PARAMS if k in varying]) >= 2 and not modality_sweep
+    by = "bins" if modality_sweep and "bins" in varying else None
+    panels = _panels(configs, by)
+    comparisons: list[dict] = []
+    sim_rows: list[dict] = []
+    similarity_by_bins: dict = {}
+
+    if grid:
+        params = [k for k in GRID_PARAMS if k in varying]
+        figs.append(Figure(_save(rf.grid_figure(configs, params, f"{experiment}: the learning-parameter grid (FM0)"), out, "fig4_grid.png"),
+                           "Fig. 4: the grid, per parameter value",
+                           "Each parameter's values pooled over the other parameters and the seeds: episodes to solve (top) and each run's min, mean and max reward (bottom)."))
+    if decay_sweep:
+        figs.append(Figure(_save(rf.epsilon_figure(configs, f"{experiment}: epsilon per episode per decay"), out, "fig5_epsilon.png"),
+                           "Fig. 5: epsilon per episode", "epsilon_n = epsilon_0 * decay^(n-1); identical for every seed."))
+        figs.append(Figure(_save(rf.reward_figure(panels, "decay", f"{experiment}: mean reward per episode per decay"), out, "fig6_reward.png"),
+                           "Fig. 6: mean reward per episode per decay",
+                           "Mean over the seeds still training; the dots mark the episode at which each seed solved (ten wins in a row)."))
+        figs.append(Figure(_save(rf.solve_figure(panels, "decay", f"{experiment}: episodes to solve against decay"), out, "fig7_solve.png"),
+                           "Fig. 7: episodes to solve against decay", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+    if modality_sweep:
+        figs.append(Figure(_save(rf.reward_figure(panels, "modality", f"{experiment}: mean reward per episode per modality"), out, "fig8_reward.png"),
+                           "Fig. 8: mean reward per episode per modality",
+                           "Mean over the seeds still training; the dots mark the episode at which each seed solved."))
+        figs.append(Figure(_save(rf.solve_figure(panels, "modality", f"{experiment}: episodes to solve against modality"), out, "fig9_solve.png"),
+                           "Fig. 9: episodes to solve against modality", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+        comparisons = _comparisons(panels, "modality")
+        rollouts = _rollouts(store, configs, by, log)
+        levels = sorted({str(c.config["bins"]) for c in configs}, key=lambda b: (len(b), b))
+        modalities = list(dict.fromkeys(str(c.config["modality"]) for c in configs))
+        every = _similarities(rollouts, levels, modalities, rules)
+        similarity_by_bins = _similarities(rollouts, levels, modalities, rules, only=PAPER_FIG10)
+        for b in levels:
+            for scope, (sim, left) in (("all modalities", every[b]), ("paper's Fig. 10 (FM0-FM3)", similarity_by_bins[b])):
+                if sim is not None:
+                    sim_rows.append({"bins": b, "scope": scope, "left_out": list(left), **_sim_dict(sim)})
+                else:
+                    sim_rows.append({"bins": b, "scope": scope, "left_out": list(left), "groups": []})
+        figs.append(Figure(_save(rf.trajectories_figure(rollouts, levels, modalities, f"{experiment}: greedy trajectories of the solved agents"), out,
+                                 "fig10_trajectories.png"), "Fig. 10: trajectories per modality",
+                           f"Each solved seed's final table played greedily from the same {len(EVAL_STARTS)} start positions (one colour per seed); "
+                           "grey: visitation density; red dots: where episodes ended."))
+        sims = {b: s for b, (s, _) in every.items() if s is not None}
+        if sims:
+            figs.append(Figure(_save(rf.similarity_figure(sims, f"{experiment}: how alike the learned trajectories are"), out, "trajectory_similarity.png"),
+                               "Trajectory similarity", "Mean Jensen-Shannon distance of x-v visitation between agents of two modalities "
+                               "(off the diagonal) and between seeds of one modality (diagonal: the yardstick)."))
+    if not (grid or decay_sweep or modality_sweep):
+        key = varying[0] if varying else "modality"
+        figs.append(Figure(_save(rf.reward_figure(panels, key, f"{experiment}: mean reward per episode"), out, "reward.png"),
+                           "Mean reward per episode", "Mean over the seeds still training; dots where each seed solved."))
+        figs.append(Figure(_save(rf.solve_figure(panels, key, f"{experiment}: episodes to solve"), out, "solve.png"),
+                           "Episodes to solve", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+    if decay_sweep or (not grid and not modality_sweep and len(configs) <= 8):
+        comparisons = _comparisons(panels, varying[0] if varying else "modality")
+
+    claims = paper_claims(experiment, configs, similarity_by_bins, rules)
+    report = Report(
+        experiment=experiment,
+        uri=store.uri,
+        runs=used,
+        configurations=[c.label for c in configs],
+        varying=varying,
+        table=[_stats_row(c) for c in configs],
+        comparisons=comparisons,
+        similarity=sim_rows,
+        claims=claims,
+        tuned=tuned or {"rows": [], "note": "not computed"},
+        figures=figs,
+        notes=notes,
+        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        commits=sorted({r.tags.get("git_commit", "?")[:10] for r in records}),
+        rules=rules,
+    )
+    (out / "report.json").write_text(json.dumps(report.to_json(), indent=1))
+    (out / "index.html").write_text(render(report, out))
+    log(f"report written to {out / 'index.html'}")
+    return report
+
+
+def _sim_dict(s: Similarity) -> dict:
+    return {
+        "groups": list(s.groups),
+        "n": list(s.n),
+        "within": dict(zip(s.groups, s.within)),
+        "between": {f"{a} vs {b}": d for (a, b), d in s.between.items()},
+        "pooled_within": s.pooled_within,
+        "pooled_between": s.pooled_between,
+        "excess": s.excess,
+        "p_value": s.p_value,
+    }
+
+
+def summary_counts(report: Report) -> dict[str, int]:
+    """How many claims got each verdict (logged as metrics of the report's run)."""
+    out: dict[str, int] = {}
+    for c in report.claims:
+        out[c.verdict] = out.get(c.verdict, 0) + 1
+    return out
+

@@ -1,0 +1,246 @@
+"""The paper's conclusions as testable claims, each with a verdict derived by a stated rule.
+
+The paper drew each conclusion from one run per configuration and figures read by eye. Here
+a claim is a function of the runs of many seeds; its verdict is ``holds``, ``does not hold``
+or ``inconclusive``, never written by hand. The rules (all in :class:`Rules`):
+
+- *A is best / fewest episodes* (FM0 among modalities, decay 0.35 among decays): one-sided
+  Mann-Whitney U of A against each other configuration, Holm-adjusted over the family.
+  Holds when A solves in significantly fewer episodes than every other; does not hold when
+  any other solves in significantly fewer than A; inconclusive otherwise (A ties with one).
+- *Larger P needs more (or fewer) episodes*: one-sided Spearman correlation of P with
+  episodes to solve over all runs; holds when significant in the claimed direction, does not
+  hold when significant the other way, inconclusive otherwise.
+- *M cannot solve within 10,000 episodes*: holds when no seed solved within the horizon,
+  does not hold when any did (one solving seed shows it can); inconclusive when the runs
+  stopped before the horizon.
+- *Trajectories do not depend on the modality*: see :mod:`mcq.trajectory_similarity`; does
+  not hold when the between-modality distance exceeds the between-seed yardstick by at
+  least ``margin`` and the permutation test is significant; holds when the excess is below
+  the margin ("little to no influence"); inconclusive otherwise.
+
+Every rule first asks for enough data: ``min_seeds`` runs per configuration (and
+``min_solved`` solved agents per modality for trajectories), else inconclusive.
+Unsolved runs take part in the rank tests as slower than any solved run.
+
+Pure functions: no MLflow, no files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcq.report.records import Configuration
+from mcq.statistics import compare, holm, trend
+from mcq.trajectory_similarity import Similarity
+
+__all__ = ["HOLDS", "FAILS", "INCONCLUSIVE", "Rules", "Claim", "best_of", "monotone", "cannot_solve", "trajectories_alike", "paper_claims"]
+
+HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+
+
+@dataclass(frozen=True)
+class Rules:
+    alpha: float = 0.05
+    """Significance level of every test (after Holm adjustment within a family)."""
+    min_seeds: int = 5
+    """Runs a configuration needs before any verdict is drawn from it."""
+    min_solved: int = 3
+    """Solved agents a modality needs to take part in the trajectory comparison."""
+    margin: float = 0.25
+    """'Little' influence: modalities at most 25% further apart than seeds of one modality."""
+    horizon: int = 10_000
+    """The paper's episode budget, the horizon of 'cannot solve'."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    experiment: str
+    statement: str  # the paper's conclusion
+    paper: str  # what the paper reported
+    measured: str  # what mcq measured
+    verdict: str
+    rule: str  # the rule that gave the verdict, in short
+
+
+def _p(p: float) -> str:
+    return "n/a" if not np.isfinite(p) else (f"{p:.2g}" if p >= 1e-4 else "<1e-4")
+
+
+def _med(v: np.ndarray) -> str:
+    m = float(np.median(v)) if v.size else float("nan")
+    return "unsolved" if np.isinf(m) else f"{m:.0f}"
+
+
+def best_of(groups: Mapping[str, np.ndarray], best: str, rules: Rules) -> tuple[str, str]:
+    """Verdict and measurement of '``best`` needs the fewest episodes among ``groups``'."""
+    if best not in groups:
+        return INCONCLUSIVE, f"no runs of {best}"
+    others = [g for g in groups if g != best]
+    if not others:
+        return INCONCLUSIVE, "nothing to compare with"
+    small = [g for g, v in groups.items() if len(v) < rules.min_seeds]
+    if small:
+        return INCONCLUSIVE, f"fewer than {rules.min_seeds} seeds: {', '.join(small)}"
+    a = groups[best]
+    sooner = holm([compare(a, groups[g], "less").p_value for g in others])
+    later = holm([compare(groups[g], a, "less").p_value for g in others])
+    parts = [f"{best} median {_med(a)}"] + [
+        f"{g} {_med(groups[g])} (p={_p(sooner[i])}{', ' + g + ' sooner p=' + _p(later[i]) if later[i] < rules.alpha else ''})"
+        for i, g in enumerate(others)
+    ]
+    measured = "; ".join(parts)
+    if np.any(later < rules.alpha):
+        return FAILS, measured
+    if np.all(sooner < rules.alpha):
+        return HOLDS, measured
+    return INCONCLUSIVE, measured
+
+
+def monotone(x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rules, counts: Sequence[int]) -> tuple[str, str]:
+    """Verdict of 'larger ``name`` needs more (direction +1) or fewer (-1) episodes'."""
+    if min(counts, default=0) < rules.min_seeds:
+        return INCONCLUSIVE, f"fewer than {rules.min_seeds} runs for some {name}"
+    up = trend(x, y, "greater")
+    down = trend(x, y, "less")
+    measured = f"Spearman rho({name}, episodes to solve) = {up.rho:+.2f} over {up.n} runs"
+    claimed, other = (up, down) if direction > 0 else (down, up)
+    measured += f", one-sided p={_p(claimed.p_value)}"
+    if np.isfinite(claimed.p_value) and claimed.p_value < rules.alpha:
+        return HOLDS, measured
+    if np.isfinite(other.p_value) and other.p_value < rules.alpha:
+        return FAILS, measured + f" (the other way p={_p(other.p_value)})"
+    return INCONCLUSIVE, measured
+
+
+def cannot_solve(episodes: np.ndarray, max_episodes: int, rules: Rules) -> tuple[str, str]:
+    """Verdict of 'this configuration cannot solve within the horizon'."""
+    e = np.asarray(episodes, dtype=np.float64)
+    k = int(np.sum(e <= rules.horizon))
+    measured = f"{k} of {e.size} seeds solved within {rules.horizon} episodes"
+    if k:
+        return FAILS, measured + f" (median of those {np.median(e[e <= rules.horizon]):.0f})"
+    if e.size < rules.min_seeds:
+        return INCONCLUSIVE, measured + f"; fewer than {rules.min_seeds} seeds"
+    if max_episodes < rules.horizon:
+        return INCONCLUSIVE, measured + f", but runs stopped at {max_episodes} episodes"
+    return HOLDS, measured
+
+
+def trajectories_alike(sim: Similarity | None, excluded: Sequence[str], rules: Rules) -> tuple[str, str]:
+    """Verdict of 'the learned trajectories do not depend on the modality'."""
+    note = f"; left out (fewer than {rules.min_solved} solved): {', '.join(excluded)}" if excluded else ""
+    if sim is None or len(sim.groups) < 2:
+        return INCONCLUSIVE, "fewer than two modalities with enough solved agents" + note
+    measured = (
+        f"JS distance between modalities {sim.pooled_between:.3f} vs between seeds {sim.pooled_within:.3f} "
+        f"(excess {sim.excess:+.0%}, permutation p={_p(sim.p_value)}) over {', '.join(sim.groups)}" + note
+    )
+    if sim.excess < rules.margin:
+        return HOLDS, measured
+    if np.isfinite(sim.p_value) and sim.p_value < rules.alpha:
+        return FAILS, measured
+    return INCONCLUSIVE, measured
+
+
+# --- the paper's claims, per experiment --------------------------------------------------
+
+_BEST = "one-sided Mann-Whitney vs each other, Holm, alpha {a}"
+_TREND = "one-sided Spearman, alpha {a}"
+_CANNOT = "holds iff no seed solved within {h} episodes"
+_TRAJ = "excess < {m:.0%} holds; >= {m:.0%} with permutation p < {a} does not"
+
+
+def _by(configs: Sequence[Configuration], key: str, **where) -> dict[str, np.ndarray]:
+    out: dict[str, list[float]] = {}
+    for c in configs:
+        if all(str(c.config[k]) == str(v) for k, v in where.items()):
+            out.setdefault(str(c.config[key]), []).extend(c.column("episodes_to_solve").tolist())
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _pooled(configs: Sequence[Configuration], key: str, **where):
+    x, y, counts = [], [], {}
+    for c in configs:
+        if all(str(c.config[k]) == str(v) for k, v in where.items()):
+            e = c.column("episodes_to_solve")
+            x += [float(c.config[key])] * e.size
+            y += e.tolist()
+            counts[c.config[key]] = counts.get(c.config[key], 0) + e.size
+    return np.asarray(x), np.asarray(y), list(counts.values())
+
+
+def _claim(cid, exp, statement, paper, rule, result) -> Claim:
+    verdict, measured = result
+    return Claim(cid, exp, statement, paper, measured, verdict, rule)
+
+
+def _bins_levels(configs) -> list[str]:
+    return sorted({str(c.config["bins"]) for c in configs}, key=lambda b: (len(b), b))
+
+
+def paper_claims(
+    experiment: str,
+    configs: Sequence[Configuration],
+    similarity: Mapping[str, tuple[Similarity | None, Sequence[str]]] | None = None,
+    rules: Rules = Rules(),
+) -> list[Claim]:
+    """The paper's claims that ``experiment`` (exp1, exp2, exp3) can test, with verdicts.
+
+    ``similarity`` maps a bins level to the trajectory comparison of the paper's Fig. 10
+    modalities at that level and the modalities left out of it (exp3 only).
+    """
+    a = rules.alpha
+    out: list[Claim] = []
+    if experiment == "exp1":
+        for key, direction, statement, paper in (
+            ("bins", +1, "Smaller bins are better (fewer episodes to solve)", "bins 10 best; 'dimensionality increases as the square of the bin size'"),
+            ("alpha", -1, "A larger learning rate alpha is better", "alpha 0.2 best (Fig. 4)"),
+            ("gamma", -1, "A larger discount gamma is better", "gamma 0.95 best (Fig. 4)"),
+            ("decay", -1, "A larger epsilon decay is better (within Experiment 1's range)", "decay 0.35, the largest tried, best (Fig. 4)"),
+        ):
+            x, y, counts = _pooled(configs, key)
+            out.append(_claim(f"exp1-{key}", experiment, statement, paper, _TREND.format(a=a), monotone(x, y, direction, key, rules, counts)))
+        groups = _by(configs, "decay")
+        out.append(_claim("exp1-decay-0.35", experiment, "Decay 0.35 is best", "fewest episodes at decay 0.35 (Sec. III-B)",
+                          _BEST.format(a=a), best_of(groups, "0.35", rules)))
+    elif experiment == "exp2":
+        x, y, counts = _pooled(configs, "decay")
+        out.append(_claim("exp2-larger-decay", experiment, "A larger epsilon decay needs more episodes to solve",
+                          "larger decays 'tended to require more episodes' (Figs. 6-7)", _TREND.format(a=a),
+                          monotone(x, y, +1, "decay", rules, counts)))
+        out.append(_claim("exp2-decay-0.35", experiment, "Decay 0.35 is best",
+                          "'decay 0.35 does result in the least number of episodes' (Sec. III-C)", _BEST.format(a=a),
+                          best_of(_by(configs, "decay"), "0.35", rules)))
+    elif experiment == "exp3":
+        for b in _bins_levels(configs):
+            out.append(_claim(f"exp3-fm0-fewest-b{b}", experiment, f"FM0 needs the fewest episodes ({b} bins)",
+                              "FM0 'required the smallest number of episodes' (Fig. 9)", _BEST.format(a=a),
+                              best_of(_by(configs, "modality", bins=b), "fm0", rules)))
+        for m, paper in (
+            ("fm4", "FM4 'failed to solve ten consecutive runs in the first 10,000 episodes', best streak 7"),
+            ("fm4_paper", "the same result, measured on the paper code's FM4 (velocity squeezed into x's bounds)"),
+        ):
+            for b in _bins_levels(configs):
+                cs = [c for c in configs if c.config["modality"] == m and str(c.config["bins"]) == b]
+                if not cs:
+                    continue
+                e = np.concatenate([c.column("episodes_to_solve") for c in cs])
+                max_ep = min(int(c.config["max_episodes"]) for c in cs)
+                out.append(_claim(f"exp3-{m}-cannot-b{b}", experiment, f"{m} cannot solve ten in a row within 10,000 episodes ({b} bins)",
+                                  paper, _CANNOT.format(h=rules.horizon), cannot_solve(e, max_ep, rules)))
+        for b in _bins_levels(configs):
+            sim, excluded = (similarity or {}).get(b, (None, ()))
+            out.append(_claim(f"exp3-trajectories-b{b}", experiment, f"Trajectories do not depend on the modality ({b} bins)",
+                              "'little to no influence on the state-space trajectory' (FM0-FM3, Fig. 10)", _TRAJ.format(m=rules.margin, a=a),
+                              trajectories_alike(sim, excluded, rules)))
+        levels = _bins_levels(configs)
+        if len(levels) > 1:
+            x, y, counts = _pooled(configs, "bins", modality="fm0")
+            out.append(_claim("exp3-bins", experiment, "Smaller bins are better (FM0)", "bins 10 best (Sec. III-B)",
+                              _TREND.format(a=a), monotone(x, y, +1, "bins", rules, counts)))
+    return out

@@ -1,0 +1,249 @@
+"""The paper's figures re-drawn over many seeds, each showing the spread between seeds.
+
+Per-run figures (the paper's Figs. 2 and 3 for one chosen seed) come from :mod:`mcq.figures`
+unchanged; this module draws the figures that pool seeds: Fig. 4 (the grid), Fig. 5
+(epsilon per decay), Figs. 6 and 8 (mean reward per episode with each seed's solving
+episode), Figs. 7 and 9 (episodes to solve per decay or modality) and Fig. 10 (trajectories
+per modality, here the greedy episodes of every solved seed). Functions of plain data in,
+matplotlib Figures out; the caller saves them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mcq.channels import MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
+from mcq.figures import GOAL_POSITION  # noqa: E402
+from mcq.report.records import Configuration  # noqa: E402
+from mcq.result import Trajectories  # noqa: E402
+from mcq.trajectory_similarity import GRID, Similarity  # noqa: E402
+
+__all__ = [
+    "grid_figure",
+    "epsilon_figure",
+    "reward_figure",
+    "solve_figure",
+    "trajectories_figure",
+    "similarity_figure",
+]
+
+_COLORS = plt.get_cmap("tab10").colors
+
+
+def _color(i: int):
+    return _COLORS[i % len(_COLORS)]
+
+
+def _mean_reward(config: Configuration, smooth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode: mean, 25% and 75% over the seeds still training, each seed smoothed first."""
+    n = max(r.rewards.size for r in config.runs)
+    m = np.full((len(config.runs), n), np.nan)
+    for i, r in enumerate(config.runs):
+        k = max(1, min(smooth, r.rewards.size))
+        c = np.cumsum(np.insert(r.rewards, 0, 0.0))
+        rolling = np.empty(r.rewards.size)
+        rolling[k - 1 :] = (c[k:] - c[:-k]) / k
+        rolling[: k - 1] = c[1:k] / np.arange(1, k)
+        m[i, : r.rewards.size] = rolling
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.arange(1, n + 1), np.nanmean(m, 0), np.nanpercentile(m, 25, 0), np.nanpercentile(m, 75, 0)
+
+
+def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str, title: str, smooth: int = 25) -> plt.Figure:
+    """Figs. 6 and 8: mean reward per episode per configuration, a marker where each seed solved.
+
+    A run stops when it solves, so each curve is over the seeds still training at that
+    episode, and it ends when the last seed stops.
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(7.5 * len(panels), 5), squeeze=False, layout="constrained")
+    for ax, (panel, configs) in zip(axes[0], panels.items()):
+        for i, c in enumerate(configs):
+            eps, mean, lo, hi = _mean_reward(c, smooth)
+            col = _color(i)
+            ax.plot(eps, mean, color=col, lw=1.2, label=f"{label_key}={c.config[label_key]} ({sum(r.solved for r in c.runs)}/{len(c.runs)} solved)")
+            ax.fill_between(eps, lo, hi, color=col, alpha=0.15, lw=0)
+            solved = [r for r in c.runs if r.solved]
+            if solved:
+                xs = np.array([r.episodes_to_solve for r in solved])
+                ax.plot(xs, np.interp(xs, eps, mean), "o", color=col, ms=5, mec="black", mew=0.5)
+        ax.set_xscale("log")
+        ax.set_xlabel("episode (log scale)")
+        ax.set_ylabel(f"reward per episode (mean over seeds, {smooth}-episode rolling mean)")
+        ax.set_ylim(-205, 5)
+        ax.set_title(panel, fontsize=10)
+        ax.legend(loc="upper left", fontsize=8, title="band: 25-75% of seeds; dot: a seed solved", title_fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def solve_figure(panels: Mapping[str, Sequence[Configuration]], x_key: str, title: str) -> plt.Figure:
+    """Figs. 7 and 9: episodes to solve of every seed, per configuration, with median and IQR."""
+    width = max(6.0, 1.1 * max(len(c) for c in panels.values()) + 2)
+    fig, axes = plt.subplots(1, len(panels), figsize=(width * len(panels) ** 0.8, 4.8), squeeze=False, layout="constrained")
+    rng = np.random.default_rng(0)
+    for ax, (panel, configs) in zip(axes[0], panels.items()):
+        top = max(int(c.config["max_episodes"]) for c in configs)
+        low = top
+        for i, c in enumerate(configs):
+            e = c.column("episodes_to_solve")
+            ok = np.isfinite(e)
+            jitter = rng.uniform(-0.18, 0.18, e.size)
+            ax.plot(i + jitter[ok], e[ok], "o", color=_color(i), ms=4, alpha=0.8)
+            if (~ok).any():
+                ax.plot(i + jitter[~ok], np.full((~ok).sum(), top * 1.4), "x", color="tab:red", ms=5)
+            if ok.any():
+                low = min(low, float(e[ok].min()))
+                q25, med, q75 = np.quantile(e[ok], [0.25, 0.5, 0.75])
+                ax.plot([i - 0.3, i + 0.3], [med, med], color="black", lw=2)
+                ax.plot([i, i], [q25, q75], color="black", lw=1)
+        ax.axhline(top, color="grey", ls=":", lw=1)
+        handles = [
+            plt.Line2D([], [], marker="o", ls="", color="grey", label="a seed that solved"),
+            plt.Line2D([], [], color="black", lw=2, label="median of the solved (line: 25-75%)"),
+            plt.Line2D([], [], marker="x", ls="", color="tab:red", label=f"not solved within {top} (dotted)"),
+        ]
+        ax.legend(handles=handles, fontsize=8, loc="lower right", framealpha=0.9)
+        ax.set_yscale("log")
+        ax.set_ylim(low / 3.0, top * 2.2)
+        ax.set_xticks(range(len(configs)))
+        ax.set_xticklabels([str(c.config[x_key]) for c in configs], rotation=30 if len(configs) > 6 else 0)
+        ax.set_xlim(-0.6, len(configs) - 0.4)
+        ax.set_xlabel(x_key)
+        ax.set_ylabel("episodes to solve (10 wins in a row), log scale")
+        ax.set_title(panel, fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def epsilon_figure(configs: Sequence[Configuration], title: str) -> plt.Figure:
+    """Fig. 5: epsilon per episode for each decay (the same for every seed; longest run shown)."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5), layout="constrained")
+    for i, c in enumerate(configs):
+        r = max(c.runs, key=lambda r: r.epsilons.size)
+        eps = np.arange(1, r.epsilons.size + 1)
+        lab = f"decay {c.config['decay']:g}"
+        axes[0].plot(eps[:1200], r.epsilons[:1200], color=_color(i), label=lab)
+        axes[1].plot(eps, np.maximum(r.epsilons, 1e-12), color=_color(i), label=lab)
+    axes[0].set_title("first 1,200 episodes (the paper's Fig. 5 window)", fontsize=9)
+    axes[1].set_title("whole runs (longest seed), log scale, values below 1e-12 drawn at 1e-12", fontsize=9)
+    axes[1].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("episode")
+        ax.set_ylabel("epsilon (probability of a random action)")
+        ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: str) -> plt.Figure:
+    """Fig. 4: per value of each grid parameter, pooled over the others: episodes to solve and rewards."""
+    fig, axes = plt.subplots(2, len(params), figsize=(4.2 * len(params), 8), squeeze=False, layout="constrained")
+    top = max(int(c.config["max_episodes"]) for c in configs)
+    for j, p in enumerate(params):
+        values = sorted({c.config[p] for c in configs}, key=lambda v: float(v))
+        pooled = {v: [r for c in configs if c.config[p] == v for r in c.runs] for v in values}
+        ax = axes[0, j]
+        data = [np.array([r.episodes_to_solve for r in pooled[v]]) for v in values]
+        solved = [d[np.isfinite(d)] for d in data]
+        ax.boxplot([s if s.size else [np.nan] for s in solved], positions=range(len(values)), widths=0.5, showfliers=True)
+        for k, d in enumerate(data):
+            ax.text(k, top * 1.3, f"{np.isfinite(d).sum()}/{d.size} solved", ha="center", fontsize=8)
+        if not any(s.size for s in solved):
+            ax.text(0.5, 0.5, "no run solved", transform=ax.transAxes, ha="center", va="center", fontsize=9)
+        ax.set_yscale("log")
+        ax.set_ylim(top=top * 2.2)
+        ax.set_xticks(range(len(values)))
+        ax.set_xticklabels([f"{float(v):g}" for v in values])
+        ax.set_xlabel(p)
+        ax.set_ylabel("episodes to solve (solved runs), log scale")
+        ax.set_title(f"{p}: episodes to solve\n(box: solved runs, all other parameters pooled)", fontsize=9)
+        ax = axes[1, j]
+        for k, (name, style) in enumerate((("reward_min", "v"), ("reward_mean", "o"), ("reward_max", "^"))):
+            med = [np.median([r.summary[name] for r in pooled[v]]) for v in values]
+            q = [np.quantile([r.summary[name] for r in pooled[v]], [0.25, 0.75]) for v in values]
+            err = np.array([[m - a, b - m] for m, (a, b) in zip(med, q)]).T
+            ax.errorbar(np.arange(len(values)) + (k - 1) * 0.12, med, yerr=err, fmt=style, capsize=3, label=name.replace("reward_", ""))
+        ax.set_xticks(range(len(values)))
+        ax.set_xticklabels([f"{float(v):g}" for v in values])
+        ax.set_xlabel(p)
+        ax.set_ylabel("reward per episode over the run")
+        ax.set_title(f"{p}: min / mean / max reward\n(median, bars 25-75% of runs)", fontsize=9)
+        ax.set_ylim(-205, 5)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def trajectories_figure(panels: Mapping[tuple[str, str], Sequence[Trajectories]], rows: Sequence[str], cols: Sequence[str], title: str) -> plt.Figure:
+    """Fig. 10: greedy trajectories of every solved seed, per modality (column) and bins (row).
+
+    The background is the visitation density of all of them, on the grid the similarity
+    measure uses.
+    """
+    fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.6 * len(cols), 3.3 * len(rows) + 0.6),
+                             squeeze=False, sharex=True, sharey=True, layout="constrained")
+    extent = (MIN_POSITION, MAX_POSITION, -MAX_SPEED, MAX_SPEED)
+    for i, row in enumerate(rows):
+        for j, col in enumerate(cols):
+            ax = axes[i, j]
+            trajs = panels.get((row, col), [])
+            if trajs:
+                x = np.concatenate([t.x for t in trajs])
+                v = np.concatenate([t.v for t in trajs])
+                h, _, _ = np.histogram2d(x, v, bins=GRID, range=[[extent[0], extent[1]], [extent[2], extent[3]]])
+                ax.imshow(np.log1p(h).T, origin="lower", extent=extent, aspect="auto", cmap="Greys", alpha=0.6)
+                for k, t in enumerate(trajs):
+                    for e in range(t.episodes.size):
+                        xs, vs, _ = t.episode(e)
+                        ax.plot(xs, vs, lw=0.4, alpha=0.35, color=_color(k))
+                        ax.plot(xs[-1], vs[-1], ".", color="red", ms=2)
+            else:
+                ax.text(0.5, 0.5, "no solved seed", transform=ax.transAxes, ha="center", va="center", fontsize=9)
+            ax.axvline(GOAL_POSITION, color="red", lw=1, ls="--")
+            ax.set_xlim(extent[0], extent[1])
+            ax.set_ylim(extent[2], extent[3])
+            ax.set_title(f"{col}, {row} bins: {len(trajs)} solved seeds", fontsize=9)
+            if i == len(rows) - 1:
+                ax.set_xlabel("x (position)")
+            if j == 0:
+                ax.set_ylabel("v (velocity)")
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def similarity_figure(sims: Mapping[str, Similarity], title: str) -> plt.Figure:
+    """Mean Jensen-Shannon distance between modalities (off the diagonal) and between seeds (on it)."""
+    fig, axes = plt.subplots(1, len(sims), figsize=(5.2 * len(sims), 4.6), squeeze=False, layout="constrained")
+    for ax, (panel, s) in zip(axes[0], sims.items()):
+        k = len(s.groups)
+        m = np.full((k, k), np.nan)
+        for i in range(k):
+            m[i, i] = s.within[i]
+        for (a, b), d in s.between.items():
+            i, j = s.groups.index(a), s.groups.index(b)
+            m[i, j] = m[j, i] = d
+        im = ax.imshow(m, cmap="magma_r", vmin=0, vmax=max(0.05, np.nanmax(m)))
+        for i in range(k):
+            for j in range(k):
+                if np.isfinite(m[i, j]):
+                    ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                            color="white" if m[i, j] > 0.6 * np.nanmax(m) else "black")
+        ax.set_xticks(range(k))
+        ax.set_xticklabels([f"{g} (n={n})" for g, n in zip(s.groups, s.n)], rotation=30, fontsize=8)
+        ax.set_yticks(range(k))
+        ax.set_yticklabels(s.groups, fontsize=8)
+        ax.set_title(f"{panel} bins: excess {s.excess:+.0%}, p={s.p_value:.2g}", fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.8, label="Jensen-Shannon distance (0 same, 1 disjoint)")
+    fig.suptitle(title, fontsize=11)
+    return fig

@@ -1,0 +1,136 @@
+"""One logged run as the report sees it, and runs grouped into configurations.
+
+Pure data: the reader (:mod:`mcq.report.runs`) fills it from MLflow, the statistics and the
+claims read it. A configuration is every run that shares all settings but the seed; its
+label names only what differs between the configurations of the experiment, so that a table
+of exp2 says ``decay=0.9`` rather than a dozen constant parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcq.metrics import summary_metrics
+from mcq.settings import Settings
+from mcq.statistics import UNSOLVED
+
+__all__ = ["RunRecord", "config_of", "Configuration", "configurations", "varying_keys"]
+
+
+def _bins_label(bins: Sequence[int]) -> str:
+    return str(bins[0]) if len(set(bins)) == 1 else "x".join(map(str, bins))
+
+
+def config_of(s: Settings) -> dict[str, object]:
+    """Everything that makes a configuration, by short name (the seed and the tracking excluded)."""
+    a = s.agent
+    return {
+        "modality": s.modality.label,
+        "bins": _bins_label(s.discretizer.bins),
+        "alpha": a.alpha,
+        "gamma": a.gamma,
+        "epsilon": a.epsilon,
+        "decay": a.epsilon_decay,
+        "epsilon_min": a.epsilon_min,
+        "q_init": a.q_init,
+        "goal_reward": a.goal_reward,
+        "bounds": s.discretizer.bounds,
+        "max_episodes": s.run.max_episodes,
+        "wins_to_solve": s.run.wins_to_solve,
+        "env": s.env.id,
+        "max_episode_steps": s.env.max_episode_steps,
+    }
+
+
+@dataclass
+class RunRecord:
+    """A finished run: its settings, per-episode arrays and what the report derives from them."""
+
+    run_id: str
+    settings: Settings
+    rewards: np.ndarray
+    lengths: np.ndarray
+    won: np.ndarray
+    epsilons: np.ndarray
+    tags: dict[str, str] = field(default_factory=dict)
+    start_time: int = 0
+
+    def __post_init__(self):
+        s = self.settings.run
+        self.summary = summary_metrics(self.rewards, self.lengths, self.won, s.wins_to_solve)
+        self.config = config_of(self.settings)
+
+    @property
+    def seed(self) -> int:
+        return self.settings.run.seed
+
+    @property
+    def solved(self) -> bool:
+        return bool(self.summary["solved"])
+
+    @property
+    def episodes_to_solve(self) -> float:
+        """Episode of the tenth win in a row, :data:`~mcq.statistics.UNSOLVED` if never."""
+        return float(self.summary.get("episodes_to_solve", UNSOLVED))
+
+
+@dataclass
+class Configuration:
+    """The runs (one per seed) of one configuration."""
+
+    label: str
+    values: dict[str, object]  # the varying keys' values
+    config: dict[str, object]  # every key
+    runs: list[RunRecord]
+
+    def column(self, name: str) -> np.ndarray:
+        """A per-run number across seeds (``episodes_to_solve`` is inf when unsolved)."""
+        if name == "episodes_to_solve":
+            return np.array([r.episodes_to_solve for r in self.runs])
+        return np.array([r.summary[name] for r in self.runs], dtype=np.float64)
+
+
+def varying_keys(records: Sequence[RunRecord]) -> list[str]:
+    """Config keys whose value differs between runs, in :func:`config_of`'s order."""
+    if not records:
+        return []
+    keys = list(records[0].config)
+    return [k for k in keys if len({repr(r.config[k]) for r in records}) > 1]
+
+
+def _sort_key(v):
+    return (0, float(v), "") if isinstance(v, (int, float)) or _numeric(v) else (1, 0.0, str(v))
+
+
+def _numeric(v) -> bool:
+    try:
+        float(v)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def configurations(records: Sequence[RunRecord]) -> list[Configuration]:
+    """Group runs by configuration, ordered by the varying keys' values (numbers numerically).
+
+    When one (configuration, seed) was logged more than once, e.g. an experiment launched
+    twice, only the latest run counts, so no seed weighs double.
+    """
+    keys = varying_keys(records)
+    latest: dict[tuple, RunRecord] = {}
+    for r in sorted(records, key=lambda r: r.start_time):
+        latest[(tuple(repr(r.config[k]) for k in r.config), r.seed)] = r
+    groups: dict[tuple, list[RunRecord]] = {}
+    for (ckey, _), r in latest.items():
+        groups.setdefault(ckey, []).append(r)
+    out = []
+    for runs in groups.values():
+        runs.sort(key=lambda r: r.seed)
+        values = {k: runs[0].config[k] for k in keys}
+        label = ", ".join(f"{k}={values[k]}" for k in keys) if keys else "all runs"
+        out.append(Configuration(label, values, dict(runs[0].config), runs))
+    out.sort(key=lambda c: tuple(_sort_key(c.values[k]) for k in keys))
+    return out
