@@ -15,7 +15,7 @@ run:
   record_every: 25        # keep every k-th episode's trajectory (and the last one's)
   snapshot_episodes: [400, 800, 1200]  # Q-table copies for the figures, clipped to the run
 
-engine: gym               # gym: the reference loop around the Gymnasium object
+engine: auto              # fast (compiled kernel), gym (the reference loop around Gymnasium), auto: fast when it can
 
 tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}  # MLflow store (relative to the launch dir)

@@ -21,7 +21,7 @@ __all__ = ["main", "tracked_run", "CONF_DIR"]
 def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
     """Validate ``cfg``, train once, log to MLflow when enabled; returns (result, summary, run_id)."""
     from mcq.settings import settings_from_dict
-    from mcq.training import train
+    from mcq.training import engine_for, train
 
     settings = settings_from_dict(cfg)
     progress, bar = _progress(settings.run.max_episodes, show_progress)
@@ -37,7 +37,7 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
             return result, summary, None
         from mcq.tracking import RunTracker, run_name, run_tags
 
-        engine = settings.engine
+        engine = engine_for(settings)  # 'auto' resolved: the tag names the engine that runs
         with RunTracker(settings.tracking, run_name(settings), settings.to_dict(), run_tags(settings, engine)) as tracker:
             started = time.perf_counter()
             result = train(settings, progress)

@@ -26,10 +26,12 @@ __all__ = [
     "TrackingSettings",
     "Settings",
     "settings_from_dict",
+    "fast_engine_unsupported",
     "flatten",
 ]
 
-ENGINES = ("gym",)
+ENGINES = ("auto", "fast", "gym")
+FAST_ENV_IDS = ("MountainCar-v0",)
 TABLE_KINDS = ("auto", "dense", "sparse")
 
 #: Top-level keys only experiment overlays (conf/experiment/) set: they steer Hydra's sweep,
@@ -143,8 +145,9 @@ class Settings:
     discretizer: DiscretizerSettings = DiscretizerSettings()
     agent: AgentSettings = AgentSettings()
     run: RunSettings = RunSettings()
-    engine: str = "gym"
-    """Which engine runs the loop: 'gym' (the reference, around the Gymnasium object)."""
+    engine: str = "auto"
+    """Which engine runs the loop: 'fast' (the compiled kernel), 'gym' (the reference, around the
+    Gymnasium object) or 'auto' (fast when :func:`fast_engine_unsupported` finds nothing, else gym)."""
     tracking: TrackingSettings = TrackingSettings()
 
     def channel_bounds(self):
@@ -242,6 +245,17 @@ def _choice(key, value, options) -> str:
     return value
 
 
+def fast_engine_unsupported(s: Settings) -> str | None:
+    """Why the fast engine cannot run ``s`` (one line naming the key and value), or None.
+
+    The kernel reproduces MountainCar-v0's dynamics and nothing else; every channel, grid,
+    table kind and run option is supported.
+    """
+    if s.env.id not in FAST_ENV_IDS:
+        return f"the fast engine cannot run env.id={s.env.id}, only {', '.join(FAST_ENV_IDS)}"
+    return None
+
+
 def settings_from_dict(cfg: dict) -> Settings:
     """Validate a resolved config dict and return :class:`Settings` (raises :class:`ConfigError`)."""
     top = {f.name for f in fields(Settings)} | set(OVERLAY_KEYS)
@@ -337,7 +351,7 @@ def settings_from_dict(cfg: dict) -> Settings:
         snapshot_episodes=tuple(sorted({_integer("run.snapshot_episodes", s, 1) for s in snaps})),
     )
 
-    engine = _choice("engine", cfg.get("engine", "gym"), ENGINES)
+    engine = _choice("engine", cfg.get("engine", "auto"), ENGINES)
 
     t = _section(cfg.get("tracking"), "tracking", TrackingSettings)
     uri = t.get("uri", "sqlite:///mlflow.db")
@@ -357,6 +371,8 @@ def settings_from_dict(cfg: dict) -> Settings:
     )
 
     settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
+    if engine == "fast" and (reason := fast_engine_unsupported(settings)) is not None:
+        raise ConfigError("engine", engine, f"{reason}; allowed: gym, auto")
     if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:
         need = dense_bytes(settings.n_states) / 2**20
         raise ConfigError(

@@ -9,14 +9,29 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from mcq.result import RunResult
-from mcq.settings import Settings
+from mcq.settings import Settings, fast_engine_unsupported
 
-__all__ = ["train"]
+__all__ = ["engine_for", "train"]
+
+
+def engine_for(settings: Settings) -> str:
+    """The engine that will run ``settings``: 'auto' resolves to 'fast' when it can, else 'gym'."""
+    if settings.engine == "auto":
+        return "gym" if fast_engine_unsupported(settings) else "fast"
+    return settings.engine
 
 
 def train(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run the engine named by ``settings.engine``; ``progress(episode)`` reports advance."""
-    if settings.engine == "gym":
+    """Run the engine :func:`engine_for` names; ``progress(episode)`` reports advance.
+
+    ``result.engine`` says which engine ran.
+    """
+    engine = engine_for(settings)
+    if engine == "fast":
+        from mcq.fast_engine import run_fast
+
+        return run_fast(settings, progress)
+    if engine == "gym":
         from mcq.gym_engine import run_gym
 
         return run_gym(settings, progress)

@@ -1,0 +1,115 @@
+"""The fast engine: the whole training loop in one compiled kernel, bit-identical to the gym engine.
+
+:func:`run_fast` builds the arrays of a run (grid, Q-table, generators, result buffers),
+calls :func:`mcq.kernel.run_episodes` in resumable chunks of episodes, and assembles the same
+:class:`~mcq.result.RunResult` as :func:`mcq.gym_engine.run_gym`. A chunk ends at every
+snapshot episode (the table is copied between calls) and, when a progress callback is given,
+every :data:`CHUNK_EPISODES` episodes; a call costs tens of microseconds, so chunking costs
+no measurable throughput.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from mcq.channels import channel_ids
+from mcq.kernel import run_episodes
+from mcq.q_table import QTable
+from mcq.result import RunResult, Trajectories
+from mcq.seeding import agent_rng, env_rng, q_init_key
+from mcq.settings import ConfigError, Settings, fast_engine_unsupported
+
+__all__ = ["CHUNK_EPISODES", "run_fast"]
+
+CHUNK_EPISODES = 1000
+"""Episodes per kernel call between two progress reports."""
+
+
+def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Train one agent in the compiled kernel; ``progress(episode)`` is called between chunks.
+
+    Raises :class:`~mcq.settings.ConfigError` when the kernel cannot run ``settings``.
+    """
+    reason = fast_engine_unsupported(settings)
+    if reason is not None:
+        raise ConfigError("engine", "fast", f"{reason}; allowed: gym, auto")
+    s_run, s_agent = settings.run, settings.agent
+    grid = settings.grid()
+    table = QTable(grid.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)
+    grid_args = (channel_ids(settings.modality.channels), grid.low, grid.bins, grid.edges, grid.scale)
+    agent = (
+        float(s_agent.alpha),
+        float(s_agent.gamma),
+        float(s_agent.goal_reward),
+        float(s_agent.epsilon_decay),
+        float(s_agent.epsilon_min),
+    )
+    max_steps, every, n_max = settings.env.max_episode_steps, s_run.record_every, s_run.max_episodes
+    limits = (np.int64(max_steps), np.int64(every), np.int64(s_run.wins_to_solve), np.int64(n_max))
+    env, rng = env_rng(s_run.seed), agent_rng(s_run.seed)
+    episodes = (
+        np.zeros(n_max, dtype=np.float64),
+        np.zeros(n_max, dtype=np.int64),
+        np.zeros(n_max, dtype=bool),
+        np.zeros(n_max, dtype=np.float64),
+    )
+    snapshot_at = set(s_run.snapshot_episodes)
+    stops = sorted({e for e in snapshot_at if e < n_max} | {n_max})
+    if progress is not None:
+        stops = sorted(set(stops) | set(range(CHUNK_EPISODES, n_max, CHUNK_EPISODES)))
+
+    def call(carry, stop):
+        e0 = int(carry[0])
+        rows = (stop // every - e0 // every + 2) * (max_steps + 1)
+        kept = stop // every - e0 // every + 1
+        record = (
+            np.empty(kept, dtype=np.int64),
+            np.empty(kept, dtype=np.int64),
+            np.empty(rows, dtype=np.float32),
+            np.empty(rows, dtype=np.float32),
+            np.empty(rows, dtype=np.int8),
+        )
+        tab = (table.dense, table.keys, table.values, table.visited, table.count, table.key, table.q_low, table.q_high)
+        carry, table.keys, table.values, n_kept, n_rows = run_episodes(
+            env, rng, grid_args, tab, agent, limits, carry, np.int64(stop), episodes, record
+        )
+        ep, rw, x, v, a = record
+        return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
+
+    carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
+    call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+    snapshots = {}
+    parts = []
+    started = time.perf_counter()
+    for stop in stops:
+        carry, part = call(carry, stop)
+        parts.append(part)
+        episode, streak = int(carry[0]), int(carry[1])
+        if episode in snapshot_at and episode == stop:
+            snapshots[episode] = table.data()
+        if progress is not None:
+            progress(episode)
+        if streak >= s_run.wins_to_solve or episode >= n_max:
+            break
+    seconds = time.perf_counter() - started
+    n = int(carry[0])
+    rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
+    rewards, lengths, won, epsilons = episodes
+    return RunResult(
+        settings=settings,
+        engine="fast",
+        rewards=rewards[:n],
+        lengths=lengths[:n],
+        won=won[:n],
+        epsilons=epsilons[:n],
+        q_table=table.data(),
+        snapshots=snapshots,
+        trajectories=Trajectories(
+            rec_eps, np.concatenate([[0], np.cumsum(rec_rows)]).astype(np.int64), rec_x, rec_v, rec_a
+        ),
+        train_seconds=seconds,
+        q_table_bytes=table.nbytes,
+    )

@@ -1,0 +1,102 @@
+"""The fast engine as users meet it: engine choice, unsupported configs, progress, threads, tags."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import numpy as np
+import pytest
+
+import mcq.fast_engine
+from mcq.settings import ConfigError, EnvSettings, Settings, fast_engine_unsupported, settings_from_dict
+from mcq.training import engine_for, train
+
+
+def _fast(compose, *overrides):
+    return settings_from_dict(compose("engine=fast", "tracking.enabled=false", *overrides))
+
+
+def _same(a, b) -> bool:
+    return (
+        all(getattr(a, n).tobytes() == getattr(b, n).tobytes() for n in ("rewards", "lengths", "won", "epsilons"))
+        and a.q_table.equals(b.q_table)
+        and a.trajectories.equals(b.trajectories)
+        and sorted(a.snapshots) == sorted(b.snapshots)
+        and all(a.snapshots[k].equals(b.snapshots[k]) for k in a.snapshots)
+    )
+
+
+def test_auto_is_the_default_and_runs_the_fast_engine(compose):
+    settings = settings_from_dict(compose("tracking.enabled=false", "run.max_episodes=3"))
+    assert settings.engine == "auto" and engine_for(settings) == "fast"
+    assert train(settings).engine == "fast"
+    assert engine_for(dataclasses.replace(settings, engine="gym")) == "gym"
+
+
+def test_unsupported_config_is_named_and_auto_falls_back_to_gym():
+    other = dataclasses.replace(Settings(), env=EnvSettings(id="Acrobot-v1"))
+    reason = fast_engine_unsupported(other)
+    assert reason is not None and "env.id=Acrobot-v1" in reason and "MountainCar-v0" in reason
+    assert fast_engine_unsupported(Settings()) is None
+    assert engine_for(other) == "gym"
+    with pytest.raises(ConfigError) as err:
+        train(dataclasses.replace(other, engine="fast"))  # never a silent fall back
+    message = str(err.value)
+    assert "\n" not in message and message.startswith("engine=fast is not allowed") and "env.id=Acrobot-v1" in message
+
+
+def test_bad_input_gives_the_same_error_on_either_engine(compose):
+    for engine in ("gym", "fast", "auto"):
+        with pytest.raises(ConfigError) as err:
+            settings_from_dict(compose(f"engine={engine}", "agent.alpha=0"))
+        assert str(err.value) == "agent.alpha=0 is not allowed; allowed: 0 < alpha <= 1"
+    with pytest.raises(ConfigError, match="engine=turbo is not allowed; allowed: auto, fast, gym"):
+        settings_from_dict(compose("engine=turbo"))
+
+
+def test_progress_chunks_do_not_change_the_run(compose, monkeypatch):
+    overrides = ("run.max_episodes=700", "run.wins_to_solve=3", "agent.epsilon_decay=0.9", "run.snapshot_episodes=[10,400]")
+    plain = train(_fast(compose, *overrides))
+    monkeypatch.setattr(mcq.fast_engine, "CHUNK_EPISODES", 7)
+    seen = []
+    chunked = train(_fast(compose, *overrides), progress=seen.append)
+    assert _same(plain, chunked)
+    assert seen == sorted(seen) and seen[-1] == chunked.episodes and len(seen) >= chunked.episodes // 7
+
+
+def test_generators_are_passed_in_not_global(compose):
+    np.random.seed(123)
+    before = np.random.get_state()[1].copy()
+    a = train(_fast(compose, "run.max_episodes=50", "agent.epsilon_decay=0.9"))
+    assert np.array_equal(np.random.get_state()[1], before)
+    b = train(_fast(compose, "run.max_episodes=50", "agent.epsilon_decay=0.9"))
+    assert _same(a, b)
+
+
+def test_two_threads_give_the_sequential_results(compose):
+    settings = [_fast(compose, "modality=fm2", "discretizer.bins=25", "run.max_episodes=400", f"run.seed={s}") for s in (3, 4)]
+    sequential = [train(s) for s in settings]
+    threaded = [None, None]
+
+    def work(i):
+        threaded[i] = train(settings[i])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(_same(x, y) for x, y in zip(sequential, threaded))
+
+
+def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
+    from mlflow.tracking import MlflowClient
+
+    from mcq.cli import tracked_run
+
+    result, _, run_id = tracked_run(
+        compose(f"tracking.uri={mlflow_uri}", "run.max_episodes=5"), show_progress=False, echo=lambda *_: None
+    )
+    run = MlflowClient(tracking_uri=mlflow_uri).get_run(run_id)
+    assert result.engine == "fast" and run.data.tags["engine"] == "fast" and run.data.params["engine"] == "auto"
