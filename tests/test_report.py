@@ -178,6 +178,20 @@ def test_exp2_report_draws_the_decay_figures_and_sets_a_study_beside_the_paper(s
     assert "tuned-fm0" in (out / "index.html").read_text()
 
 
+def test_a_study_report_lists_its_trials_beside_the_paper_parameters(store_with_study, capsys):
+    root, uri = store_with_study
+    out = root / "reports" / "study"
+    assert report_main(["study=tuned-fm0", f"tracking.uri={uri}", f"out={out}", "log=false"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    _check_page(out, report)
+    assert [r["configuration"] for r in report["table"]] == ["paper parameters", "trial 0", "trial 1"]
+    assert all(r["n"] == 2 for r in report["table"])
+    assert report["comparisons"][0]["b"] == "paper parameters" and report["claims"] == []
+    assert report_main(["study=tuned-fm9", f"tracking.uri={uri}", f"out={out}"]) == 2
+    err = capsys.readouterr().err
+    assert "study=tuned-fm9 is not allowed; no finished study named tuned-fm9" in err and "allowed: tuned-fm0" in err
+
+
 def test_exp1_report_draws_the_grid(store, capsys):
     out, report = _report(store, "exp1", capsys, "log=false")
     _, figures = _check_page(out, report)
@@ -193,11 +207,12 @@ def test_exp1_report_draws_the_grid(store, capsys):
     "args, fragment",
     [
         (["experiment=exp9"], "experiment=exp9 is not allowed; no finished runs tagged experiment=exp9"),
-        (["experiment=exp3", "colour=red"], "colour=red is not allowed; unknown key; allowed: experiment, tracking.uri"),
+        (["experiment=exp3", "colour=red"], "colour=red is not allowed; unknown key; allowed: experiment, study, tracking.uri"),
         (["experiment=exp3", "seed=x"], "seed=x is not allowed; allowed: an integer run seed"),
         (["experiment=exp3", "seed=99"], "seed=99 is not allowed; allowed: a seed of"),
         (["experiment=exp3", "log=maybe"], "log=maybe is not allowed; allowed: true, false"),
-        ([], "experiment=(missing) is not allowed"),
+        ([], "experiment=(missing) is not allowed; allowed: exactly one of experiment="),
+        (["experiment=exp3", "study=tuned-fm0"], "allowed: exactly one of"),
     ],
 )
 def test_bad_report_input_is_one_line_exit_2(store, capsys, tmp_path, args, fragment):

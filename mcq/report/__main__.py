@@ -3,10 +3,11 @@
 Arguments are ``key=value`` like the training command's overrides:
 
 - ``experiment``: the tag value the runs carry (exp1, exp2, exp3 or any overlay's tag);
+- ``study``: instead of ``experiment``, an Optuna study's name (e.g. ``tuned-fm3``);
 - ``tracking.uri``: the MLflow store (default as for runs: ``$MLFLOW_TRACKING_URI`` or
   ``sqlite:///mlflow.db`` in the current folder);
 - ``tracking.experiment``: the MLflow experiment the report's own run goes to (``mcq``);
-- ``out``: the folder to write (``reports/<experiment>``);
+- ``out``: the folder to write (``reports/<experiment>`` or ``reports/study-<name>``);
 - ``seed``: the seed of the run drawn in Figs. 2-3 (default: the smallest);
 - ``log``: log the report to MLflow as well (``true``).
 
@@ -20,7 +21,7 @@ import sys
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
-KEYS = ("experiment", "tracking.uri", "tracking.experiment", "out", "seed", "log")
+KEYS = ("experiment", "study", "tracking.uri", "tracking.experiment", "out", "seed", "log")
 
 __all__ = ["main", "parse_args", "KEYS"]
 
@@ -42,8 +43,10 @@ def parse_args(argv: list[str]):
         if not value:
             raise ReportError(key, value, "allowed: a non-empty value")
         args[key] = value
-    if "experiment" not in args:
-        raise ReportError("experiment", "(missing)", "allowed: the experiment tag of logged runs, e.g. experiment=exp3")
+    if ("experiment" in args) == ("study" in args):
+        given = args.get("experiment", "(missing)")
+        raise ReportError("experiment", given, "allowed: exactly one of experiment=<tag of logged runs, e.g. exp3> "
+                          "or study=<Optuna study name>")
     if "seed" in args:
         try:
             args["seed"] = int(args["seed"])
@@ -52,7 +55,8 @@ def parse_args(argv: list[str]):
     if args["log"] not in ("true", "false"):
         raise ReportError("log", args["log"], "allowed: true, false")
     args["log"] = args["log"] == "true"
-    args.setdefault("out", str(Path("reports") / args["experiment"]))
+    name = args["experiment"] if "experiment" in args else f"study-{args['study']}"
+    args.setdefault("out", str(Path("reports") / name))
     return args
 
 
@@ -60,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     from mcq.report.build import ReportError, build_report
     from mcq.report.publish import log_report
     from mcq.report.runs import RunStore
+    from mcq.report.study_report import build_study_report
     from mcq.report.tuned import tuned_section
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -67,8 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parse_args(argv)
         with RunStore(args["tracking.uri"]) as store:
             tuned = tuned_section(store)
-            report = build_report(store, args["experiment"], Path(args["out"]), seed=args.get("seed"), tuned=tuned,
-                                  log=lambda m: print(f"mcq.report: {m}"))
+            echo = lambda m: print(f"mcq.report: {m}")  # noqa: E731
+            if "study" in args:
+                report = build_study_report(store, args["study"], Path(args["out"]), tuned=tuned, log=echo)
+            else:
+                report = build_report(store, args["experiment"], Path(args["out"]), seed=args.get("seed"), tuned=tuned, log=echo)
     except ReportError as exc:
         print(f"mcq.report: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -93,7 +93,7 @@ def _configurations(report) -> str:
                 f"{_n(t['q25'])} - {_n(t['q75'])}",
                 _n(t["mean_solved"], 1),
                 f"{_n(lo, 1)} - {_n(hi, 1)}",
-                f"{t['best_streak_max']} / {_n(t['best_streak_median'], 1)}",
+                f"{_n(t['best_streak_max'])} / {_n(t['best_streak_median'], 1)}",
                 _n(t["mean_reward_before_solve"], 1),
             ]
         )

@@ -28,7 +28,7 @@ def log_report(uri: str, mlflow_experiment: str, report, out: Path) -> str:
         tags["git_commit"] = commit
     for c in report.claims:
         tags[f"claim.{c.id}"] = c.verdict
-    run = client.create_run(exp, run_name=f"report-{report.experiment}", tags=tags)
+    run = client.create_run(exp, run_name=f"report-{report.experiment.replace(' ', '-')}", tags=tags)
     rid = run.info.run_id
     try:
         client.log_metric(rid, "runs", report.runs)

@@ -1,0 +1,133 @@
+"""The report of one Optuna study (``python -m mcq.report study=tuned-fm3``).
+
+A study's trials are lean MLflow child runs: per seed only its episodes to solve and whether
+it solved (no episode arrays, no tables), so a study report has no Figs. 2-10 and tests none
+of the paper's claims. What it does have: every trial as a configuration over the study's
+seeds with the same statistics as an experiment's table, the best trial against the paper's
+parameters on the same seeds (Mann-Whitney U), the tuned-vs-paper section, and a figure of
+each trial's seeds.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from mcq.report.build import Figure, Report, ReportError, _save
+from mcq.report.runs import RunStore
+from mcq.statistics import compare, config_stats
+
+__all__ = ["build_study_report", "study_figure"]
+
+
+def _trial_episodes(store: RunStore, run) -> np.ndarray:
+    """Per-seed episodes to solve of a trial, unsolved as inf (the study's penalty is dropped)."""
+    c = store.client
+    values = {m.step: m.value for m in c.get_metric_history(run.info.run_id, "seed_episodes_to_solve")}
+    solved = {m.step: m.value for m in c.get_metric_history(run.info.run_id, "seed_solved")}
+    return np.array([values[s] if solved.get(s) else np.inf for s in sorted(values)])
+
+
+def _row(label: str, state: str, params: str, e: np.ndarray, streaks=(), before=()) -> dict:
+    s = config_stats(e, np.asarray(streaks, dtype=float), np.asarray(before, dtype=float))
+    d = asdict(s)
+    if not len(streaks):
+        d["best_streak_max"], d["best_streak_median"] = None, float("nan")
+    return {"configuration": label, "trial": label, "state": state, "parameters": params, **d}
+
+
+def _short(v: str) -> str:
+    try:
+        return f"{float(v):.4g}"
+    except ValueError:
+        return v
+
+
+def study_figure(trials: list[tuple[int, np.ndarray]], paper: np.ndarray | None, name: str, top: int):
+    """Every trial's seeds (episodes to solve, log scale), unsolved at the top, the paper's median as a line."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(11, 4.8), layout="constrained")
+    for number, e in trials:
+        ok = np.isfinite(e)
+        ax.plot(np.full(ok.sum(), number), e[ok], "o", color="tab:blue", ms=3, alpha=0.7)
+        ax.plot(np.full((~ok).sum(), number), np.full((~ok).sum(), top * 1.4), "x", color="tab:red", ms=4)
+    handles = [plt.Line2D([], [], marker="o", ls="", color="tab:blue", label="a seed that solved"),
+               plt.Line2D([], [], marker="x", ls="", color="tab:red", label=f"a seed not solved within {top}")]
+    if paper is not None and paper.size and np.isfinite(np.median(paper)):
+        ax.axhline(np.median(paper), color="black", ls="--", lw=1)
+        handles.append(plt.Line2D([], [], color="black", ls="--", label="paper parameters: median over the same seeds"))
+    ax.set_yscale("log")
+    ax.set_xlabel("trial number")
+    ax.set_ylabel("episodes to solve (10 wins in a row), log scale")
+    ax.set_title(f"study {name}: every trial's seeds", fontsize=11)
+    ax.legend(handles=handles, fontsize=8, loc="lower right")
+    return fig
+
+
+def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | None = None, log=print) -> Report:
+    from mcq.report.html import render
+
+    parents = [r for r in store.search(f"tags.`optuna.study` = '{study}'") if r.data.tags.get("mcq.kind") == "study"]
+    if not parents:
+        known = sorted({r.data.tags.get("optuna.study", "") for r in store.search("tags.`mcq.kind` = 'study'")})
+        raise ReportError("study", study, f"no finished study named {study} in {store.uri}; allowed: "
+                          + (", ".join(known) if known else "none yet (run python -m mcq.study)"))
+    parent = max(parents, key=lambda r: r.info.start_time or 0)
+    pid = parent.info.run_id
+    children = [r for r in store.search(f"tags.`mlflow.parentRunId` = '{pid}'")]
+    log(f"reading {len(children)} trials of study {study}")
+    try:
+        best = json.loads(store.artifact(pid, "best.json").read_text())
+    except Exception:
+        best = {}
+    top = int(float(parent.data.params.get("run.max_episodes", 10000)))
+    rows, trials = [], []
+    for r in sorted(children, key=lambda r: int(r.data.tags.get("optuna.trial", 0))):
+        e = _trial_episodes(store, r)
+        number = int(r.data.tags.get("optuna.trial", 0))
+        trials.append((number, e))
+        params = ", ".join(f"{k}={_short(v)}" for k, v in sorted(r.data.params.items()))
+        rows.append(_row(f"trial {number}", r.data.tags.get("optuna.state", "?"), params, e))
+    comparisons = []
+    paper_e = None
+    if best.get("paper"):
+        seeds = best["paper"]["seeds"]
+        paper_e = np.array([s["value"] if s["solved"] else np.inf for s in seeds])
+        values = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in best["paper"]["values"].items())
+        rows.insert(0, _row("paper parameters", "baseline", values, paper_e,
+                            [s["max_win_streak"] for s in seeds]))
+    if best.get("best") and paper_e is not None:
+        seeds = best["best"]["seeds"]
+        b = np.array([s["value"] if s["solved"] else np.inf for s in seeds if s])
+        c = compare(b, paper_e, "two-sided", (f"best trial {best['best']['trial']}", "paper parameters"))
+        comparisons.append({"panel": study, **asdict(c), "p_holm": c.p_value})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    figs = [Figure(_save(study_figure(trials, paper_e, study, top), out, "study_trials.png"), "Trials of the study",
+                   "Each trial's seeds; the dashed line is the paper's parameters' median on the same seeds.")]
+    rep = Report(
+        experiment=f"study {study}",
+        uri=store.uri,
+        runs=len(children),
+        configurations=[r["configuration"] for r in rows],
+        varying=["trial", "state", "parameters"],
+        table=rows,
+        comparisons=comparisons,
+        similarity=[],
+        claims=[],
+        tuned=tuned or {"rows": [], "note": "not computed"},
+        figures=figs,
+        notes=["A study's trials log only per-seed results: no episode arrays, so no per-episode figures and no claims; "
+               "mean reward before solving and best streaks are not logged per trial."],
+        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        commits=[parent.data.tags.get("git_commit", "?")[:10]],
+    )
+    (out / "report.json").write_text(json.dumps(rep.to_json(), indent=1))
+    (out / "index.html").write_text(render(rep, out))
+    log(f"report written to {out / 'index.html'}")
+    return rep
