@@ -3,9 +3,12 @@
 The paper says the modalities have "little to no influence on the state-space trajectory".
 What a trajectory is, here: the states (x, v) a trained agent passes through when it acts
 greedily, pooled over a fixed set of start positions. The measure between two agents is the
-Jensen-Shannon distance between their x-v visitation distributions on one fixed 24 x 24 grid
+Jensen-Shannon distance between their x-v visitation distributions on one fixed 12 x 12 grid
 over the environment's bounds (the same grid for every modality and bin count, so that it
-compares where the car goes, not how the agent discretises).
+compares where the car goes, not how the agent discretises). The grid's size changes the
+distances but hardly the comparison: on exp3 at 10 bins (FM0-FM2, 20 seeds) the excess
+defined below was +4%, +3%, +3%, +3% and +2% on grids of 6, 8, 12, 16 and 24 cells a side;
+12 keeps one agent's 10 greedy episodes (about 1,200 states) from leaving most cells empty.
 
 Why this measure: a distribution of visited states ignores timing and the order of the
 swings (which differ by a step or two between any two agents) but keeps what the figure
@@ -37,7 +40,7 @@ from mcq.channels import MAX_POSITION, MAX_SPEED, MIN_POSITION
 __all__ = ["GRID", "visitation", "distance_matrix", "Similarity", "similarity"]
 
 #: Cells of the visitation grid over x in [-1.2, 0.6] and v in [-0.07, 0.07].
-GRID = (24, 24)
+GRID = (12, 12)
 _EDGES = (np.linspace(MIN_POSITION, MAX_POSITION, GRID[0] + 1), np.linspace(-MAX_SPEED, MAX_SPEED, GRID[1] + 1))
 
 

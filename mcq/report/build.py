@@ -129,15 +129,18 @@ def _save(fig, out: Path, name: str) -> str:
 def _rollouts(store: RunStore, configs: list[Configuration], by: str | None, log) -> dict:
     """Greedy episodes from the final table of every solved run, by (bins, modality)."""
     out: dict[tuple[str, str], list] = {}
+    wins: dict[tuple[str, str], list] = {}
     for c in configs:
         for r in c.runs:
             if not r.solved:
                 continue
             final, _ = store.q_table(r)
-            traj, _ = greedy_trajectories(r.settings, final, EVAL_STARTS)
-            out.setdefault((str(c.config["bins"]), str(c.config["modality"])), []).append(traj)
+            traj, won = greedy_trajectories(r.settings, final, EVAL_STARTS)
+            key = (str(c.config["bins"]), str(c.config["modality"]))
+            out.setdefault(key, []).append(traj)
+            wins.setdefault(key, []).extend(won.tolist())
     log(f"greedy rollouts: {sum(len(v) for v in out.values())} solved agents x {len(EVAL_STARTS)} starts")
-    return out
+    return out, {k: float(sum(v) / len(v)) for k, v in wins.items()}
 
 
 def _similarities(rollouts: dict, levels: list[str], modalities: list[str], rules: Rules, only=None):
@@ -224,21 +227,22 @@ def build_report(
         figs.append(Figure(_save(rf.solve_figure(panels, "modality", f"{experiment}: episodes to solve against modality"), out, "fig9_solve.png"),
                            "Fig. 9: episodes to solve against modality", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
         comparisons = _comparisons(panels, "modality")
-        rollouts = _rollouts(store, configs, by, log)
+        rollouts, greedy_wins = _rollouts(store, configs, by, log)
         levels = sorted({str(c.config["bins"]) for c in configs}, key=lambda b: (len(b), b))
         modalities = list(dict.fromkeys(str(c.config["modality"]) for c in configs))
         every = _similarities(rollouts, levels, modalities, rules)
         similarity_by_bins = _similarities(rollouts, levels, modalities, rules, only=PAPER_FIG10)
         for b in levels:
             for scope, (sim, left) in (("all modalities", every[b]), ("paper's Fig. 10 (FM0-FM3)", similarity_by_bins[b])):
+                row = {"bins": b, "scope": scope, "left_out": list(left), "groups": []}
                 if sim is not None:
-                    sim_rows.append({"bins": b, "scope": scope, "left_out": list(left), **_sim_dict(sim)})
-                else:
-                    sim_rows.append({"bins": b, "scope": scope, "left_out": list(left), "groups": []})
+                    row.update(_sim_dict(sim))
+                    row["greedy_wins"] = {m: greedy_wins[(b, m)] for m in sim.groups}
+                sim_rows.append(row)
         figs.append(Figure(_save(rf.trajectories_figure(rollouts, levels, modalities, f"{experiment}: greedy trajectories of the solved agents"), out,
                                  "fig10_trajectories.png"), "Fig. 10: trajectories per modality",
-                           f"Each solved seed's final table played greedily from the same {len(EVAL_STARTS)} start positions (one colour per seed); "
-                           "grey: visitation density; red dots: where episodes ended."))
+                           f"Each solved seed's final table played greedily from the same {len(EVAL_STARTS)} start positions: one line per seed "
+                           "(its episode from the first start; black start, red end), grey: visitation density of all of them."))
         sims = {b: s for b, (s, _) in every.items() if s is not None}
         if sims:
             figs.append(Figure(_save(rf.similarity_figure(sims, f"{experiment}: how alike the learned trajectories are"), out, "trajectory_similarity.png"),

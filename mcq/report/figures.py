@@ -41,9 +41,14 @@ def _color(i: int):
     return _COLORS[i % len(_COLORS)]
 
 
-def _mean_reward(config: Configuration, smooth: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per episode: mean, 25% and 75% over the seeds still training, each seed smoothed first."""
-    n = max(r.rewards.size for r in config.runs)
+def _mean_reward(config: Configuration, smooth: int, min_seeds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per episode: mean, 25% and 75% over the seeds still training, each seed smoothed first.
+
+    The curve ends where fewer than ``min_seeds`` seeds (or all, if fewer) are still
+    training: a mean over one or two survivors is noise that looks like a trend.
+    """
+    lengths = sorted((r.rewards.size for r in config.runs), reverse=True)
+    n = lengths[min(min_seeds, len(lengths)) - 1]
     m = np.full((len(config.runs), n), np.nan)
     for i, r in enumerate(config.runs):
         k = max(1, min(smooth, r.rewards.size))
@@ -51,7 +56,7 @@ def _mean_reward(config: Configuration, smooth: int) -> tuple[np.ndarray, np.nda
         rolling = np.empty(r.rewards.size)
         rolling[k - 1 :] = (c[k:] - c[:-k]) / k
         rolling[: k - 1] = c[1:k] / np.arange(1, k)
-        m[i, : r.rewards.size] = rolling
+        m[i, : min(n, r.rewards.size)] = rolling[:n]
     with np.errstate(all="ignore"):
         import warnings
 
@@ -67,12 +72,14 @@ def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str,
     episode, and it ends when the last seed stops.
     """
     fig, axes = plt.subplots(1, len(panels), figsize=(7.5 * len(panels), 5), squeeze=False, layout="constrained")
+    top = -np.inf
     for ax, (panel, configs) in zip(axes[0], panels.items()):
         for i, c in enumerate(configs):
             eps, mean, lo, hi = _mean_reward(c, smooth)
             col = _color(i)
             ax.plot(eps, mean, color=col, lw=1.2, label=f"{label_key}={c.config[label_key]} ({sum(r.solved for r in c.runs)}/{len(c.runs)} solved)")
             ax.fill_between(eps, lo, hi, color=col, alpha=0.15, lw=0)
+            top = max(top, float(np.nanmax(hi)) if np.isfinite(hi).any() else top)
             solved = [r for r in c.runs if r.solved]
             if solved:
                 xs = np.array([r.episodes_to_solve for r in solved])
@@ -80,9 +87,12 @@ def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str,
         ax.set_xscale("log")
         ax.set_xlabel("episode (log scale)")
         ax.set_ylabel(f"reward per episode (mean over seeds, {smooth}-episode rolling mean)")
-        ax.set_ylim(-205, 5)
         ax.set_title(panel, fontsize=10)
-        ax.legend(loc="upper left", fontsize=8, title="band: 25-75% of seeds; dot: a seed solved", title_fontsize=8)
+        ax.legend(loc="upper left", fontsize=8, title_fontsize=8,
+                  title="band: 25-75% of seeds; dot: a seed solved;\ncurves end when fewer than 3 seeds still train")
+    for ax in axes[0]:
+        floor = -float(configs[0].runs[0].settings.env.max_episode_steps)
+        ax.set_ylim(floor - 2, max(top, floor + 10) + 0.35 * (max(top, floor + 10) - floor))
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -188,8 +198,9 @@ def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: 
 def trajectories_figure(panels: Mapping[tuple[str, str], Sequence[Trajectories]], rows: Sequence[str], cols: Sequence[str], title: str) -> plt.Figure:
     """Fig. 10: greedy trajectories of every solved seed, per modality (column) and bins (row).
 
-    The background is the visitation density of all of them, on the grid the similarity
-    measure uses.
+    One line per seed (its greedy episode from the first shared start, so that the lines
+    stay countable); the grey background is the visitation density of all its greedy
+    episodes, on the grid the similarity measure uses.
     """
     fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.6 * len(cols), 3.3 * len(rows) + 0.6),
                              squeeze=False, sharex=True, sharey=True, layout="constrained")
@@ -204,10 +215,10 @@ def trajectories_figure(panels: Mapping[tuple[str, str], Sequence[Trajectories]]
                 h, _, _ = np.histogram2d(x, v, bins=GRID, range=[[extent[0], extent[1]], [extent[2], extent[3]]])
                 ax.imshow(np.log1p(h).T, origin="lower", extent=extent, aspect="auto", cmap="Greys", alpha=0.6)
                 for k, t in enumerate(trajs):
-                    for e in range(t.episodes.size):
-                        xs, vs, _ = t.episode(e)
-                        ax.plot(xs, vs, lw=0.4, alpha=0.35, color=_color(k))
-                        ax.plot(xs[-1], vs[-1], ".", color="red", ms=2)
+                    xs, vs, _ = t.episode(0)
+                    ax.plot(xs, vs, lw=0.7, alpha=0.7, color=_color(k))
+                    ax.plot(xs[0], vs[0], "o", color="black", ms=2.5)
+                    ax.plot(xs[-1], vs[-1], "o", color="red", ms=2.5)
             else:
                 ax.text(0.5, 0.5, "no solved seed", transform=ax.transAxes, ha="center", va="center", fontsize=9)
             ax.axvline(GOAL_POSITION, color="red", lw=1, ls="--")

@@ -126,15 +126,17 @@ def _similarity(report) -> str:
             rows.append([_e(s["bins"]), _e(s["scope"]), "-", "-", "-", "-", "-", _e(", ".join(s["left_out"]) or "-")])
             continue
         within = ", ".join(f"{g} {d:.3f}" for g, d in s["within"].items())
+        wins = s.get("greedy_wins", {})
         rows.append([
-            _e(s["bins"]), _e(s["scope"]), _e(", ".join(f"{g} ({n})" for g, n in zip(s["groups"], s["n"]))),
+            _e(s["bins"]), _e(s["scope"]),
+            _e(", ".join(f"{g} ({n}, {wins.get(g, float('nan')):.0%} at goal)" for g, n in zip(s["groups"], s["n"]))),
             _e(within), f"{s['pooled_within']:.3f}", f"{s['pooled_between']:.3f}", f"{s['excess']:+.0%} (p={_p(s['p_value'])})",
             _e(", ".join(s["left_out"]) or "-"),
         ])
-    return _table(["bins", "scope", "modalities (solved agents)", "between seeds, per modality", "between seeds",
+    return _table(["bins", "scope", "modalities (solved agents, greedy episodes reaching the goal)", "between seeds, per modality", "between seeds",
                    "between modalities", "excess", "left out"], rows, left=4) + (
         "<p>Each solved agent's final Q-table is played greedily from the same start positions; its trajectory is "
-        "the distribution of the x-v states it visits on a fixed 24 x 24 grid. Distance: Jensen-Shannon (base 2, 0 = "
+        "the distribution of the x-v states it visits on a fixed 12 x 12 grid. Distance: Jensen-Shannon (base 2, 0 = "
         "identical, 1 = disjoint). The yardstick is the distance between seeds of one modality; the excess is how much "
         "further apart agents of different modalities are, and its p-value comes from permuting modality labels. "
         "See <code>mcq/trajectory_similarity.py</code>.</p>"
