@@ -7,6 +7,7 @@ code 2 before any run is logged.
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from pathlib import Path
@@ -103,6 +104,7 @@ def _hydra_entry(argv: list[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    entry_point = argv is None  # called as the process's command, which ends right after
     argv = list(sys.argv[1:] if argv is None else argv)
     from hydra._internal.utils import get_args_parser
 
@@ -125,4 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mcq: interrupted; the run is marked KILLED in MLflow", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if entry_point:
+            # Spare the interpreter's final garbage collection a walk over MLflow's and
+            # matplotlib's objects (about a second of every run); the process exits next.
+            gc.freeze()
     return 0
