@@ -14,9 +14,12 @@ progress between calls. It knows nothing of settings objects, Hydra, MLflow or f
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import njit
 
+from mcq import channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule
 from mcq.channels import channel_values
 from mcq.discretizer import grid_index
 from mcq.dynamics import reset_position, step
@@ -25,7 +28,7 @@ from mcq.q_learning import greedy_action, td_target, td_update
 from mcq.q_table import N_ACTIONS, table_grow, table_slot
 from mcq.stop_rule import next_streak
 
-__all__ = ["REWARD", "run_episodes"]
+__all__ = ["REWARD", "run_episodes", "refresh_cache"]
 
 REWARD = -1.0  # MountainCar-v0's reward of every step
 
@@ -167,3 +170,24 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
             n_rows = row
         epsilon = next_epsilon(epsilon, epsilon_decay, epsilon_min)
     return (episode, streak, epsilon), keys, values, n_kept, n_rows
+
+
+def refresh_cache(dispatcher=run_episodes, modules=(channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule)):
+    """Drop the kernel's on-disk cache when a core module compiled into it is newer.
+
+    numba checks only the cached function's own file (its documented cache limitation), so
+    an edited ``td_update`` would otherwise keep running in the cached kernel while the gym
+    engine ran the new one. Returns whether the cache was dropped. Runs at import.
+    """
+    try:
+        index = dispatcher._cache._cache_file._index_path  # numba internals; absent: do nothing
+        built = os.stat(index).st_mtime
+    except (AttributeError, OSError):
+        return False
+    if max(os.stat(m.__file__).st_mtime for m in modules) <= built:
+        return False
+    dispatcher._cache.flush()
+    return True
+
+
+refresh_cache()

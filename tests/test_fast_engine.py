@@ -100,3 +100,37 @@ def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
     )
     run = MlflowClient(tracking_uri=mlflow_uri).get_run(run_id)
     assert result.engine == "fast" and run.data.tags["engine"] == "fast" and run.data.params["engine"] == "auto"
+
+
+def test_kernel_cache_is_dropped_when_a_core_module_changes(tmp_path):
+    # numba re-checks only the cached function's own file; refresh_cache covers its callees.
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    (tmp_path / "dep.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef f():\n    return 1\n")
+    (tmp_path / "top.py").write_text("from numba import njit\nfrom dep import f\n\n@njit(cache=True)\ndef g():\n    return f()\n")
+    probe = textwrap.dedent(
+        """
+        import sys
+        import dep, top
+        from mcq.kernel import refresh_cache
+        if sys.argv[1] == "refresh":
+            refresh_cache(top.g, (dep,))
+        print(top.g())
+        """
+    )
+
+    def run(mode):
+        env = {**os.environ, "PYTHONPATH": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+        out = subprocess.run([sys.executable, "-c", probe, mode], cwd=tmp_path, env=env, capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    assert run("plain") == "1"
+    (tmp_path / "dep.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef f():\n    return 2\n")
+    later = os.stat(tmp_path / "top.py").st_mtime + 1000  # surely after the cache was written
+    os.utime(tmp_path / "dep.py", (later, later))
+    assert run("plain") == "1"  # numba's own check keeps the stale caller
+    assert run("refresh") == "2" and run("plain") == "2"
