@@ -32,11 +32,14 @@ __all__ = ["REWARD", "run_episodes", "refresh_cache"]
 
 REWARD = -1.0  # MountainCar-v0's reward of every step
 
-# The core's table lookup, inlined into the loop by numba rather than called: LLVM declines
-# to inline it (its sparse branch is long), and a call costs reference counts on four arrays,
-# as much as the rest of a dense step. Inlined with a constant ``dense``, the other storage's
-# branch drops out. It is the same Python function, so the same arithmetic.
+# Two core functions inlined into the loop by numba rather than called: LLVM declines to
+# inline them (loops, branches), and a call costs more than their work. The table lookup's
+# call also costs reference counts on four arrays, as much as the rest of a dense step, and
+# inlined with a constant ``dense`` its other storage's branch drops out. They are the same
+# Python functions, so the same arithmetic. (The grid index is better left a call: inlined,
+# its five array arguments cost reference counts.)
 _table_slot = njit(nogil=True, inline="always")(table_slot.py_func)
+_channel_values = njit(nogil=True, inline="always")(channel_values.py_func)
 
 
 @njit(nogil=True, inline="always")
@@ -132,7 +135,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
                     pv = ov
                     ox = np.float32(position)
                     ov = np.float32(velocity)
-                    channel_values(ox, ov, px, pv, ids, ch)
+                    _channel_values(ox, ov, px, pv, ids, ch)
                     nxt = grid_index(ch, low, bins, edges, scale)
                 grown = False
                 # Staying in the same cell (most steps on a coarse grid) needs no lookup.
