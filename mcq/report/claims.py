@@ -117,11 +117,17 @@ def monotone(x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rul
     return INCONCLUSIVE, measured
 
 
-def cannot_solve(episodes: np.ndarray, max_episodes: int, rules: Rules) -> tuple[str, str]:
-    """Verdict of 'this configuration cannot solve within the horizon'."""
+def cannot_solve(episodes: np.ndarray, max_episodes: int, rules: Rules, best_streaks: np.ndarray | None = None) -> tuple[str, str]:
+    """Verdict of 'this configuration cannot solve within the horizon'.
+
+    The best streaks do not enter the verdict; they are reported because the paper backed
+    its FM4 result with one ("a maximum number of consecutive wins of 7").
+    """
     e = np.asarray(episodes, dtype=np.float64)
     k = int(np.sum(e <= rules.horizon))
     measured = f"{k} of {e.size} seeds solved within {rules.horizon} episodes"
+    if best_streaks is not None and len(best_streaks):
+        measured += f"; best streak max {int(np.max(best_streaks))}, median {np.median(best_streaks):g}"
     if k:
         return FAILS, measured + f" (median of those {np.median(e[e <= rules.horizon]):.0f})"
     if e.size < rules.min_seeds:
@@ -230,9 +236,10 @@ def paper_claims(
                 if not cs:
                     continue
                 e = np.concatenate([c.column("episodes_to_solve") for c in cs])
+                streaks = np.concatenate([c.column("max_win_streak") for c in cs])
                 max_ep = min(int(c.config["max_episodes"]) for c in cs)
                 out.append(_claim(f"exp3-{m}-cannot-b{b}", experiment, f"{m} cannot solve ten in a row within 10,000 episodes ({b} bins)",
-                                  paper, _CANNOT.format(h=rules.horizon), cannot_solve(e, max_ep, rules)))
+                                  paper, _CANNOT.format(h=rules.horizon), cannot_solve(e, max_ep, rules, streaks)))
         for b in _bins_levels(configs):
             sim, excluded = (similarity or {}).get(b, (None, ()))
             out.append(_claim(f"exp3-trajectories-b{b}", experiment, f"Trajectories do not depend on the modality ({b} bins)",

@@ -24,12 +24,16 @@ from mcq.statistics import compare, config_stats
 __all__ = ["build_study_report", "study_figure"]
 
 
-def _trial_episodes(store: RunStore, run) -> np.ndarray:
-    """Per-seed episodes to solve of a trial, unsolved as inf (the study's penalty is dropped)."""
+def _trial_seeds(store: RunStore, run) -> tuple[np.ndarray, list[float]]:
+    """Per-seed episodes to solve of a trial, unsolved as inf (the study's penalty is dropped),
+    and the best streaks when the study logged them (``seed_max_win_streak``)."""
     c = store.client
-    values = {m.step: m.value for m in c.get_metric_history(run.info.run_id, "seed_episodes_to_solve")}
-    solved = {m.step: m.value for m in c.get_metric_history(run.info.run_id, "seed_solved")}
-    return np.array([values[s] if solved.get(s) else np.inf for s in sorted(values)])
+    history = {key: {m.step: m.value for m in c.get_metric_history(run.info.run_id, key)}
+               for key in ("seed_episodes_to_solve", "seed_solved", "seed_max_win_streak")}
+    values, solved, streaks = history.values()
+    seeds = sorted(values)
+    e = np.array([values[s] if solved.get(s) else np.inf for s in seeds])
+    return e, [streaks[s] for s in seeds] if streaks and all(s in streaks for s in seeds) else []
 
 
 def _row(label: str, state: str, params: str, e: np.ndarray, streaks=(), before=()) -> dict:
@@ -88,11 +92,11 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
     top = int(float(parent.data.params.get("run.max_episodes", 10000)))
     rows, trials = [], []
     for r in sorted(children, key=lambda r: int(r.data.tags.get("optuna.trial", 0))):
-        e = _trial_episodes(store, r)
+        e, streaks = _trial_seeds(store, r)
         number = int(r.data.tags.get("optuna.trial", 0))
         trials.append((number, e))
         params = ", ".join(f"{k}={_short(v)}" for k, v in sorted(r.data.params.items()))
-        rows.append(_row(f"trial {number}", r.data.tags.get("optuna.state", "?"), params, e))
+        rows.append(_row(f"trial {number}", r.data.tags.get("optuna.state", "?"), params, e, streaks))
     comparisons = []
     paper_e = None
     if best.get("paper"):
@@ -122,8 +126,8 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         claims=[],
         tuned=tuned or {"rows": [], "note": "not computed"},
         figures=figs,
-        notes=["A study's trials log only per-seed results: no episode arrays, so no per-episode figures and no claims; "
-               "mean reward before solving and best streaks are not logged per trial."],
+        notes=["A study's trials log only per-seed results: no episode arrays, so no per-episode figures and no claims, "
+               "and no mean reward before solving."],
         generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         commits=[parent.data.tags.get("git_commit", "?")[:10]],
     )
