@@ -115,7 +115,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
         nxt = state
         grown = False
         # The step loop never rebinds the table's arrays (that would cost two reference
-        # counts per step): a full sparse table leaves it, grows, and re-enters it at the
+        # count updates per step): a full sparse table leaves it, grows, and re-enters it at the
         # lookup of the next state that did not fit.
         while True:
             while True:
@@ -175,7 +175,10 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
     return (episode, streak, epsilon), keys, values, n_kept, n_rows
 
 
-def refresh_cache(dispatcher=run_episodes, modules=(channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule)):
+_COMPILED_IN = (channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule)
+
+
+def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:
     """Drop the kernel's on-disk cache when a core module compiled into it is newer.
 
     numba checks only the cached function's own file (its documented cache limitation), so
