@@ -107,7 +107,8 @@ def monotone(x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rul
         return INCONCLUSIVE, f"fewer than {rules.min_seeds} runs for some {name}"
     up = trend(x, y, "greater")
     down = trend(x, y, "less")
-    measured = f"Spearman rho({name}, episodes to solve) = {up.rho:+.2f} over {up.n} runs"
+    medians = ", ".join(f"{v:g}: {_med(y[x == v])}" for v in np.unique(x))
+    measured = f"medians by {name} {medians}; Spearman rho({name}, episodes to solve) = {up.rho:+.2f} over {up.n} runs"
     claimed, other = (up, down) if direction > 0 else (down, up)
     measured += f", one-sided p={_p(claimed.p_value)}"
     if np.isfinite(claimed.p_value) and claimed.p_value < rules.alpha:
