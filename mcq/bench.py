@@ -69,6 +69,10 @@ def _probe_start() -> dict:
     import mcq.fast_engine  # noqa: F401  (the kernel's module)
 
     t2 = time.perf_counter()
+    from mcq.exploration import next_epsilon
+
+    next_epsilon(1.0, 0.5, 0.0)  # numba's own start, paid by the first compiled call of either engine
+    t3 = time.perf_counter()
     settings = settings_from_dict({"engine": "fast", "run": {"max_episodes": 1}, "tracking": {"enabled": False}})
     t = time.perf_counter()
     train(settings)
@@ -76,7 +80,7 @@ def _probe_start() -> dict:
     t = time.perf_counter()
     train(settings)
     second = time.perf_counter() - t
-    return {"import_core": t1 - t0, "import_fast": t2 - t1, "first": first, "second": second}
+    return {"import_core": t1 - t0, "import_fast": t2 - t1, "numba_start": t3 - t2, "first": first, "second": second}
 
 
 def _peak_rss_mb() -> float:
@@ -191,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     print()
-    print("kernel start in a fresh process (one-episode run; 'extra' = first run - second run):")
+    print("kernel start in a fresh process (a one-episode run; 'extra' = first run - second run;")
+    print("numba's own start, paid by the first compiled call of either engine, is counted apart):")
     if args.quick:  # the default cache, already warm
         warm = [_probe("start")]
         print("  cold cache: not measured with --quick")
@@ -202,8 +207,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  cold cache: compile {cold['first'] - cold['second']:.2f} s (the kernel and the core functions it calls)")
     mid = {k: statistics.median(w[k] for w in warm) for k in warm[0]}
     print(
-        f"  warm cache: extra {mid['first'] - mid['second']:.2f} s on the first run, import of mcq.fast_engine "
-        f"{mid['import_fast']:.2f} s (after numba and the core: {mid['import_core']:.2f} s)"
+        f"  warm cache: extra {mid['first'] - mid['second']:.2f} s on the first run, + numba's start "
+        f"{mid['numba_start']:.2f} s, + import of mcq.fast_engine {mid['import_fast']:.2f} s "
+        f"(after numba and the core: {mid['import_core']:.2f} s)"
     )
 
     n = max(2, int(100_000 * scale))
