@@ -11,15 +11,19 @@ objective:
 sampler:
   name: tpe               # tpe, random, grid, qmc, gp (needs torch), cmaes (needs cmaes)
   seed: 0
-  options:
-    n_startup_trials: 10
-    multivariate: true
-    constant_liar: true   # parallel workers do not all sample around the same best point
+  options:                # Optuna keyword arguments, per sampler (the chosen one's are used)
+    tpe:
+      n_startup_trials: 10
+      multivariate: true
+      constant_liar: true # parallel workers do not all sample around the same best point
+    cmaes: {n_startup_trials: 10}
 pruner:
   name: median            # median, percentile, successive_halving, hyperband, none
-  options:
-    n_startup_trials: 5   # never prune before 5 trials have finished
-    n_warmup_steps: 0     # may prune after the first seed (step = seeds done)
+  options:                # per pruner, as for the sampler
+    median:
+      n_startup_trials: 5 # never prune before 5 trials have finished
+      n_warmup_steps: 0   # may prune after the first seed (step = seeds done)
+    successive_halving: {min_resource: 1, reduction_factor: 3}
 space:
   agent:
     epsilon_decay: {kind: float, low: 0.3, high: 0.9999, log: complement}  # log scale on 1 - decay

@@ -50,6 +50,13 @@ class AlgorithmSpec:
     name: str
     options: tuple[tuple[str, Any], ...] = ()
     seed: int = 0
+    declared: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    """The options given for every algorithm (checked even when another one is chosen)."""
+
+    def declared_options(self) -> dict[str, dict[str, Any]]:
+        out = {n: dict(o) for n, o in self.declared}
+        out.setdefault(self.name, self.kwargs)
+        return out
 
     @property
     def kwargs(self) -> dict[str, Any]:
@@ -108,18 +115,27 @@ def _mapping(key: str, value: Any, allowed: tuple[str, ...]) -> dict:
 
 
 def _algorithm(key: str, value: Any, names: tuple[str, ...], default: str, with_seed: bool) -> AlgorithmSpec:
+    """A sampler or pruner; ``options`` holds keyword arguments per algorithm name, so that
+    ``study.sampler.name=random`` on a command line drops the TPE options instead of failing."""
     allowed = ("name", "options", "seed") if with_seed else ("name", "options")
     d = _mapping(f"study.{key}", value, allowed)
     name = d.get("name", default)
     if name not in names:
         raise ConfigError(f"study.{key}.name", name, f"allowed: {', '.join(names)}")
-    options = d.get("options") or {}
-    if not isinstance(options, dict):
-        raise ConfigError(f"study.{key}.options", options, "allowed: a mapping of Optuna keyword arguments")
+    per_name = d.get("options") or {}
+    if not isinstance(per_name, dict):
+        raise ConfigError(f"study.{key}.options", per_name, f"allowed: a mapping of {key} name -> Optuna keyword arguments")
+    for n, opts in per_name.items():
+        if n not in names:
+            raise ConfigError(f"study.{key}.options.{n}", opts, f"unknown {key}; allowed: {', '.join(names)}")
+        if not isinstance(opts, dict):
+            raise ConfigError(f"study.{key}.options.{n}", opts, "allowed: a mapping of Optuna keyword arguments")
+    options = per_name.get(name) or {}
     seed = d.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"study.{key}.seed", seed, "allowed: an integer >= 0")
-    return AlgorithmSpec(name, tuple(sorted(options.items())), seed)
+    declared = tuple((n, tuple(sorted(o.items()))) for n, o in per_name.items())
+    return AlgorithmSpec(name, tuple(sorted(options.items())), seed, declared)
 
 
 def _seeds(value: Any) -> tuple[int, ...]:

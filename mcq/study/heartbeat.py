@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import threading
 import warnings
+from datetime import datetime
 
-__all__ = ["Heartbeat", "fail_stale"]
+__all__ = ["Heartbeat", "fail_stale", "STARTED_ATTR", "COMMAND_ATTR"]
 
 
 class Heartbeat:
@@ -45,11 +46,40 @@ class Heartbeat:
         return False
 
 
-def fail_stale(study) -> None:
-    """Mark the study's stale RUNNING trials FAIL (no-op unless the storage has a heartbeat)."""
+STARTED_ATTR = "worker"
+"""``host:pid`` of the worker, set on a trial right after its first heartbeat: a trial without
+it never started beating."""
+COMMAND_ATTR = "command"
+"""``host:pid`` of the command whose process logs the trial's child run."""
+
+
+def fail_stale(study, storage, grace_seconds: int) -> None:
+    """Mark the study's stale RUNNING trials FAIL.
+
+    Optuna's heartbeat check only sees trials that recorded a heartbeat; a worker killed
+    between asking for a trial and its first beat (a window of milliseconds) would leave one
+    RUNNING forever. Such a trial has no :data:`STARTED_ATTR` either, so it is failed too
+    once it is older than the grace period.
+    """
     import optuna
-    from optuna.exceptions import ExperimentalWarning
+    from optuna.exceptions import ExperimentalWarning, UpdateFinishedTrialError
+    from optuna.trial import TrialState
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExperimentalWarning)
         optuna.storages.fail_stale_trials(study)
+    now = datetime.now()
+    study_id = None
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if STARTED_ATTR in t.user_attrs or t.datetime_start is None:
+            continue
+        if (now - t.datetime_start).total_seconds() <= grace_seconds:
+            continue
+        if study_id is None:
+            study_id = storage.get_study_id_from_name(study.study_name)
+        trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, t.number)
+        try:
+            storage.set_trial_user_attr(trial_id, "error", "no heartbeat: its worker died before the trial started")
+            storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
+        except UpdateFinishedTrialError:  # another worker got there first
+            pass

@@ -32,12 +32,14 @@ def check_pruner(defn) -> None:
     import optuna
 
     spec = defn.pruner
+    for name, opts in spec.declared_options().items():
+        cls = getattr(optuna.pruners, PRUNERS[name])
+        allowed = [p for p in inspect.signature(cls).parameters if p != "self"]
+        for k, v in opts.items():
+            if k not in allowed:
+                raise ConfigError(f"study.pruner.options.{name}.{k}", v, f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}")
     cls_name = PRUNERS[spec.name]
-    allowed = [p for p in inspect.signature(getattr(optuna.pruners, cls_name)).parameters if p != "self"]
-    for k in spec.kwargs:
-        if k not in allowed:
-            raise ConfigError(f"study.pruner.options.{k}", spec.kwargs[k], f"unknown option of {cls_name}; allowed: {', '.join(allowed) or 'none'}")
     try:
         build_pruner(defn)
     except (TypeError, ValueError) as exc:
-        raise ConfigError("study.pruner.options", dict(spec.options), f"{cls_name} refused them: {exc}") from None
+        raise ConfigError(f"study.pruner.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}") from None

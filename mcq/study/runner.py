@@ -33,17 +33,19 @@ class StudyRun:
     trials_run: int
     wall_seconds: float
     worker_seconds: float
-    tracking_seconds_main: float
-    tracking_seconds_workers: float
+    tracking_seconds_serial: float
+    """Tracking that the study waited for: final metrics and figures, missing child runs, and
+    with one (in-process) worker also the parent run and every child run."""
+    tracking_seconds_overlapped: float
+    """Tracking done in this process while worker processes trained: opening the parent run
+    during their start-up, then the child runs (it costs them CPU, not waiting)."""
     baseline_seconds: float
     parent_run_id: str | None
 
     @property
     def tracking_share(self) -> float:
-        """Share of the wall time spent tracking: the command's own, plus the workers' spread over them."""
-        if self.wall_seconds <= 0:
-            return 0.0
-        return (self.tracking_seconds_main + self.tracking_seconds_workers / self.workers) / self.wall_seconds
+        """Share of the wall time the study waited for tracking."""
+        return self.tracking_seconds_serial / self.wall_seconds if self.wall_seconds > 0 else 0.0
 
 
 def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw_study: dict):
@@ -80,8 +82,12 @@ def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings:
     return study, storage, lock
 
 
+def _say(line: str) -> None:
+    print(line, flush=True)  # progress lines must show while workers run, also through a pipe
+
+
 def run_study(
-    run_cfg: dict, raw_study: dict, defn: StudyDefinition, options: StudyOptions, settings: Settings, echo=print
+    run_cfg: dict, raw_study: dict, defn: StudyDefinition, options: StudyOptions, settings: Settings, echo=_say
 ) -> StudyRun:
     from mcq.study.baseline import evaluate_baseline
     from mcq.study.heartbeat import fail_stale
@@ -95,28 +101,16 @@ def run_study(
     started = time.perf_counter()
     url = resolve_url(options.storage)
     study, storage, lock = open_study(url, options, defn, settings, run_cfg, raw_study)
-    fail_stale(study)
+    fail_stale(study, storage, options.grace_seconds)
     before = counted_trials(study)
     finished_before = sum(n for k, n in state_counts(study).items() if k in ("COMPLETE", "PRUNED", "FAIL"))
     tracking = settings.tracking if settings.tracking.enabled else None
 
-    track_main = 0.0
-    parent = None
-    if tracking is not None:
-        from mcq.study.tracking import open_parent
-
-        t0 = time.perf_counter()
-        with lock.hold():
-            parent, created = open_parent(tracking, study, defn, raw_study, run_cfg, settings, shown_url(url))
-        track_main += time.perf_counter() - t0
     todo = max(0, defn.n_trials - before)
     echo(
         f"mcq.study: {study.study_name}: {before} of {defn.n_trials} trials already in {shown_url(url)}; "
         f"running up to {todo} more with {options.workers} worker(s)"
-        + (f"; MLflow parent run {parent} in experiment '{tracking.experiment}'" if parent else "")
     )
-
-    child_tags = {k: v for k, v in run_tags(settings, settings.engine).items() if k != "engine"}
     job = WorkerJob(
         study_name=study.study_name,
         storage_url=url,
@@ -124,22 +118,23 @@ def run_study(
         grace_seconds=options.grace_seconds,
         definition=defn,
         run_cfg=run_cfg,
-        tracking=tracking,
-        parent_run_id=parent,
-        child_tags=child_tags,
         trials_before=before,
     )
+    child_tags = {k: v for k, v in run_tags(settings, settings.engine).items() if k != "engine"}
+    tr = _Tracking(tracking, study, defn, raw_study, run_cfg, settings, shown_url(url), child_tags, url, echo)
     stats = []
     interrupted = False
     try:
         if todo:
-            stats = run_workers(job, options.workers, echo)
+            stats = run_workers(job, options.workers, echo, tick=tr.tick, on_start=tr.start)
+        else:
+            tr.start()
         interrupted = any(s.interrupted for s in stats)
         errors = [s.error for s in stats if s.error]
         for e in errors:
             echo(f"mcq.study: a worker stopped: {e.strip().splitlines()[0]}")
         if not interrupted:
-            _wait_for_running(study, options, echo)
+            _wait_for_running(study, storage, options, echo)
     except KeyboardInterrupt:
         interrupted, errors = True, []
 
@@ -161,22 +156,26 @@ def run_study(
 
     trials_run = finished - finished_before  # includes a killed worker's trials, which it cannot report
     worker_seconds = sum(s.seconds for s in stats)
-    track_workers = sum(s.tracking_seconds for s in stats)
+    # Child runs are logged by this process while the workers train (in-process: between trials).
+    track_children = tr.children_seconds()
+    parts, parent, feed = tr.parts, tr.parent, tr.feed
     # A worker that died is reported, but the others carried the study to n_trials: success.
     code = EXIT_INTERRUPTED if interrupted else (EXIT_FAILED if finished < defn.n_trials else 0)
     if tracking is not None and parent:
-        from mcq.study.tracking import TrialLogger, finish_parent, log_missing_trials
+        from mcq.study.tracking import finish_parent, log_missing_trials
 
         t0 = time.perf_counter()
-        logger = TrialLogger(tracking, parent, study.study_name, defn.space, child_tags)
-        log_missing_trials(logger, study)
+        with lock.hold():  # two commands ending together must not both log a missing trial
+            log_missing_trials(feed.logger, study)
+        parts["sync"] = time.perf_counter() - t0
         wall = time.perf_counter() - started
         best = best_trial(study)
         metrics = {
             "n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"],
             "n_trials": finished, "wall_seconds": wall, "trials_run": trials_run,
             "trials_per_second": trials_run / wall if wall > 0 else 0.0,
-            "tracking_seconds_workers": track_workers, "worker_seconds": worker_seconds,
+            "tracking_seconds_children": track_children, "tracking_seconds_parent": parts["open"],
+            "worker_seconds": worker_seconds,
             "baseline_seconds": baseline_seconds,
         }
         tags = {}
@@ -188,20 +187,27 @@ def run_study(
             metrics["paper_value"] = baseline.value
         texts = {"summary.txt": table + "\n", "best.json": json.dumps(_best_dict(study, defn, baseline), indent=2, default=str)}
         status = "KILLED" if interrupted else ("FAILED" if code else "FINISHED")
-        track_main += time.perf_counter() - t0
-        metrics["tracking_seconds_main"] = track_main
-        t0 = time.perf_counter()
+        t1 = time.perf_counter()
         finish_parent(tracking, parent, study, metrics, tags, texts, figures=not interrupted, status=status)
-        track_main += time.perf_counter() - t0
+        parts["final"] = time.perf_counter() - t1 + (t1 - t0 - parts["sync"])
+
+    in_process = options.workers == 1
+    serial = parts["sync"] + parts["final"] + ((parts["open"] + track_children) if in_process else 0.0)
+    overlapped = 0.0 if in_process else parts["open"] + track_children
 
     wall = time.perf_counter() - started
-    run = StudyRun(study.study_name, code, options.workers, trials_run, wall, worker_seconds, track_main, track_workers, baseline_seconds, parent)
+    run = StudyRun(study.study_name, code, options.workers, trials_run, wall, worker_seconds, serial, overlapped,
+                   baseline_seconds, parent)
     per_s = trials_run / wall if wall > 0 else 0.0
-    echo(
-        f"mcq.study: {trials_run} trials in {wall:.1f} s ({per_s:.2f} trials/s) with {options.workers} worker(s); "
-        f"tracking {track_main:.1f} s in the command + {track_workers:.1f} s in the workers "
-        f"(~{100 * run.tracking_share:.1f}% of the wall time); paper baseline {baseline_seconds:.1f} s"
-    )
+    echo(f"mcq.study: {trials_run} trials in {wall:.1f} s ({per_s:.2f} trials/s) with {options.workers} worker(s); "
+         f"paper baseline {baseline_seconds:.1f} s")
+    if parent:
+        echo(
+            f"mcq.study: tracking: parent run {parts['open']:.1f} s, {feed.count} child runs {track_children:.1f} s, "
+            f"missing child runs {parts['sync']:.1f} s, final metrics and figures {parts['final']:.1f} s; "
+            f"the study waited {serial:.1f} s for it ({100 * run.tracking_share:.1f}% of the wall time)"
+            + (f", the rest ({overlapped:.1f} s) ran beside the workers" if overlapped else "")
+        )
     if interrupted:
         echo("mcq.study: interrupted; completed trials are kept: re-run the same command to resume")
     elif code == 0 and parent:
@@ -210,7 +216,50 @@ def run_study(
     return run
 
 
-def _wait_for_running(study, options: StudyOptions, echo) -> None:
+class _Tracking:
+    """The command's MLflow side: the parent run (opened while the workers start) and the child-run feed."""
+
+    def __init__(self, tracking, study, defn, raw_study, run_cfg, settings, storage_shown, child_tags, url, echo):
+        self.tracking, self.study, self.defn = tracking, study, defn
+        self.raw_study, self.run_cfg, self.settings = raw_study, run_cfg, settings
+        self.storage_shown, self.child_tags, self.url, self.echo = storage_shown, child_tags, url, echo
+        self.parts = {"open": 0.0, "sync": 0.0, "final": 0.0}  # the command's tracking, for the speed note
+        self.parent = None
+        self.feed = None
+        self._feed_init = 0.0
+
+    def start(self) -> None:
+        if self.tracking is None:
+            return
+        from mcq.study.trial_budget import StudyLock
+        from mcq.study.tracking import ChildRuns, TrialLogger, open_parent
+
+        t0 = time.perf_counter()
+        # Its own lock: two commands starting together share one parent, and workers claiming
+        # trials under the study lock meanwhile are not held up.
+        lock = StudyLock(self.url, self.study.study_name + "/mlflow-parent")
+        try:
+            with lock.hold():
+                self.parent, _ = open_parent(
+                    self.tracking, self.study, self.defn, self.raw_study, self.run_cfg, self.settings, self.storage_shown
+                )
+        finally:
+            lock.close()
+        logger = TrialLogger(self.tracking, self.parent, self.study.study_name, self.defn.space, self.child_tags)
+        self.feed = ChildRuns(logger, self.study)
+        self._feed_init = logger.seconds
+        self.parts["open"] = time.perf_counter() - t0
+        self.echo(f"mcq.study: MLflow parent run {self.parent} in experiment '{self.tracking.experiment}' at {self.tracking.uri}")
+
+    def tick(self, pids) -> None:
+        if self.feed is not None:
+            self.feed.poll(pids)
+
+    def children_seconds(self) -> float:
+        return self.feed.logger.seconds - self._feed_init if self.feed else 0.0
+
+
+def _wait_for_running(study, storage, options: StudyOptions, echo) -> None:
     """Wait for trials still running elsewhere; a dead worker's becomes stale after the grace period."""
     from optuna.trial import TrialState
 
@@ -218,7 +267,7 @@ def _wait_for_running(study, options: StudyOptions, echo) -> None:
 
     said = False
     while True:
-        fail_stale(study)
+        fail_stale(study, storage, options.grace_seconds)
         running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
         if not running:
             return

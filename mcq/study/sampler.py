@@ -60,11 +60,14 @@ def check_sampler(defn) -> None:
                           f"allowed without it: {', '.join(n for n, (_, p) in SAMPLERS.items() if p is None)}")
     import optuna
 
-    allowed = [p for p in inspect.signature(getattr(optuna.samplers, cls_name)).parameters if p not in ("self", "seed", "search_space")]
-    for k in spec.kwargs:
-        if k not in allowed:
-            raise ConfigError(f"study.sampler.options.{k}", spec.kwargs[k], f"unknown option of {cls_name}; allowed: {', '.join(allowed)}")
+    for name, opts in spec.declared_options().items():
+        cls = getattr(optuna.samplers, SAMPLERS[name][0])
+        allowed = [p for p in inspect.signature(cls).parameters if p not in ("self", "seed", "search_space")]
+        for k, v in opts.items():
+            if k not in allowed:
+                raise ConfigError(f"study.sampler.options.{name}.{k}", v, f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}")
+    cls_name = SAMPLERS[spec.name][0]
     try:
         build_sampler(defn)
     except (TypeError, ValueError) as exc:
-        raise ConfigError("study.sampler.options", dict(spec.options), f"{cls_name} refused them: {exc}") from None
+        raise ConfigError(f"study.sampler.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}") from None

@@ -11,6 +11,7 @@ the storage for several machines.
 
 from __future__ import annotations
 
+import time
 import warnings
 from pathlib import Path
 
@@ -70,11 +71,22 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         path.parent.mkdir(parents=True, exist_ok=True)
         # Several processes write; wait for a lock instead of failing after sqlite's default 5 s.
         engine_kwargs = {"connect_args": {"timeout": 60}}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ExperimentalWarning)
-        storage = optuna.storages.RDBStorage(
-            url, engine_kwargs=engine_kwargs, heartbeat_interval=heartbeat_seconds, grace_period=grace_seconds
-        )
+    from sqlalchemy.exc import DBAPIError
+
+    for attempt in range(6):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ExperimentalWarning)
+                storage = optuna.storages.RDBStorage(
+                    url, engine_kwargs=engine_kwargs, heartbeat_interval=heartbeat_seconds, grace_period=grace_seconds
+                )
+            break
+        except DBAPIError:
+            # Two commands (machines) that open a new, empty database at once both create
+            # Optuna's tables; the loser's CREATE fails. The tables exist then: try again.
+            if attempt == 5:
+                raise
+            time.sleep(0.3 * (attempt + 1))
     if path is not None:
         from sqlalchemy import event
 

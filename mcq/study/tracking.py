@@ -2,20 +2,23 @@
 
 Per trial the cost must stay small next to training (a study's wall time must not be spent
 tracking), so a child run is written once, after its trial ended, in three calls: create (with
-its tags), one batch (params, per-seed metrics), terminate. Nothing is written while a trial
-trains, so a killed worker leaves no RUNNING child behind; the trials whose child is missing
-(killed, interrupted, failed as stale) are logged by :func:`log_missing_trials` when an
+its tags), one batch (params, per-seed metrics), terminate. The command's own process writes
+them (:class:`ChildRuns`, polling the storage while its workers train): the workers never
+import MLflow (2 s of CPU each) and never wait on its database. Nothing is written while a
+trial trains, so a killed worker leaves no RUNNING child behind; trials that no live command
+will log (a killed worker's, a stale one) are logged by :func:`log_missing_trials` when an
 invocation ends. The parent run's id is kept in the Optuna study, so every invocation and
 every machine that resumes the study logs into the same parent.
 
-Uses ``MlflowClient`` only, as :mod:`mcq.tracking` does: no global active run, so worker
-processes and threads cannot step on each other.
+Uses ``MlflowClient`` only, as :mod:`mcq.tracking` does: no global active run.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import re
+import socket
 import time
 import warnings
 from datetime import datetime
@@ -28,6 +31,8 @@ from mcq.tracking import experiment_id, run_tags
 __all__ = [
     "mlflow_name",
     "TrialLogger",
+    "ChildRuns",
+    "concurrent_sqlite",
     "open_parent",
     "log_missing_trials",
     "finish_parent",
@@ -99,6 +104,7 @@ class TrialLogger:
             metrics += [
                 Metric("seed_episodes_to_solve", float(r["value"]), ts, step),
                 Metric("seed_solved", 1.0 if r["solved"] else 0.0, ts, step),
+                Metric("seed_max_win_streak", float(r["max_win_streak"]), ts, step),
                 Metric("seed_train_seconds", float(r["train_seconds"]), ts, step),
             ]
         metrics.append(Metric("seeds_done", float(len(seeds)), ts, 0))
@@ -107,6 +113,30 @@ class TrialLogger:
         self.client.log_batch(run_id, metrics=metrics, params=params, tags=[RunTag("engine", seeds[0]["engine"])] if seeds else [])
         self.client.set_terminated(run_id, status=_STATUS.get(state, "FAILED"), end_time=ts)
         self.seconds += time.perf_counter() - started
+
+
+def concurrent_sqlite(uri: str) -> None:
+    """Put a SQLite MLflow store in WAL mode before several worker processes write to it.
+
+    In SQLite's default rollback-journal mode two processes that log child runs at once wait
+    for each other's locks and fsyncs: ~170 ms per child run instead of ~20 ms in WAL mode,
+    which turned a 100-trial study's wall time into mostly tracking. WAL is a property of the
+    database file (it stays on, and MLflow and ``mlflow ui`` work with it unchanged); it needs
+    the file on a local disk, which a SQLite store is anyway.
+    """
+    import sqlite3
+    from urllib.parse import urlparse
+
+    if urlparse(uri).scheme != "sqlite":
+        return
+    path = uri[len("sqlite:///"):]
+    if not path or path == ":memory:":
+        return
+    conn = sqlite3.connect(path, timeout=60)
+    try:
+        conn.execute("PRAGMA journal_mode=WAL")
+    finally:
+        conn.close()
 
 
 def open_parent(
@@ -121,7 +151,8 @@ def open_parent(
     from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
-    client = MlflowClient(tracking_uri=tracking.uri)
+    client = MlflowClient(tracking_uri=tracking.uri)  # creates a new store's tables first
+    concurrent_sqlite(tracking.uri)
     attr = _parent_attr(tracking)
     run_id = study.user_attrs.get(attr)
     tags = {
@@ -169,26 +200,89 @@ def _value(v) -> str:
     return str(v)
 
 
-def log_missing_trials(logger: TrialLogger, study) -> int:
-    """Log the finished trials that have no child run yet (killed, interrupted, stale); returns how many."""
-    from optuna.trial import TrialState
-
+def _logged_trials(logger: TrialLogger) -> set[int]:
     client = logger.client
-    have: set[str] = set()
+    have: set[int] = set()
     token = None
     while True:
         page = client.search_runs(
             [logger.experiment], filter_string=f"tags.`mlflow.parentRunId` = '{logger.parent}'", max_results=1000, page_token=token
         )
-        have.update(r.data.tags.get("optuna.trial", "") for r in page)
+        have.update(int(r.data.tags["optuna.trial"]) for r in page if r.data.tags.get("optuna.trial", "").isdigit())
         token = page.token
         if not token:
             break
-    finished = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL))
-    missing = [t for t in finished if str(t.number) not in have]
-    for t in missing:
-        logger.log(t)
-    return len(missing)
+    return have
+
+
+def _stale(trial) -> bool:
+    """Failed by a heartbeat check, not by its own worker (which records an error)."""
+    return trial.state.name == "FAIL" and "error" not in trial.user_attrs
+
+
+class ChildRuns:
+    """Logs each trial that this command's workers finish as a child run, exactly once.
+
+    Only this command's own trials (their ``command`` attribute), and never a stale one: those
+    are left to :func:`log_missing_trials`, which runs under the study lock, so that two
+    commands (two machines, or two on one machine) never both log one trial.
+    """
+
+    def __init__(self, logger: TrialLogger, study):
+        self.logger = logger
+        self.study = study
+        self.logged = _logged_trials(logger)
+        self.count = 0
+        """Child runs logged by this feed (this invocation)."""
+        self.me = f"{socket.gethostname()}:{os.getpid()}"
+
+    def poll(self, pids=None) -> int:
+        from optuna.trial import TrialState
+
+        n = 0
+        for t in self.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)):
+            if t.number in self.logged or t.user_attrs.get("command") != self.me or _stale(t):
+                continue
+            self.logger.log(t)
+            self.logged.add(t.number)
+            n += 1
+        self.count += n
+        return n
+
+
+def _alive_here(command: str, host: str) -> bool:
+    """Whether ``host:pid`` names a live process on this machine."""
+    try:
+        os.kill(int(command.rsplit(":", 1)[1]), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:  # exists, another user's
+        return True
+    return True
+
+
+def log_missing_trials(logger: TrialLogger, study) -> int:
+    """Log the finished trials no live command will log; returns how many. Hold the study lock.
+
+    That is a stale trial, a trial whose worker never started, this command's own, or one whose
+    command ran on this machine and is gone (killed or interrupted). A live command's trials,
+    and a remote machine's (whose command may still be about to log them), are left to it.
+    """
+    from optuna.trial import TrialState
+
+    have = _logged_trials(logger)
+    host = socket.gethostname()
+    me = f"{host}:{os.getpid()}"
+    n = 0
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)):
+        if t.number in have:
+            continue
+        command = t.user_attrs.get("command")
+        orphan = command is None or command == me or (command.startswith(host + ":") and not _alive_here(command, host))
+        if _stale(t) or orphan:
+            logger.log(t)
+            n += 1
+    return n
 
 
 def study_figures(study) -> dict:

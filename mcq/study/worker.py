@@ -1,9 +1,10 @@
-"""One worker: claim a trial, train it on its seeds, tell Optuna, log its child run; repeat.
+"""One worker: claim a trial, train it on its seeds, tell Optuna; repeat.
 
 ``study.workers=N`` starts N of these as processes (spawned, so that none inherits another's
 database connections); one worker runs in the command's own process. They coordinate only
 through the storage: the budget lock hands out trials (:mod:`mcq.study.trial_budget`), the
-heartbeat marks a dead worker's trial stale (:mod:`mcq.study.heartbeat`).
+heartbeat marks a dead worker's trial stale (:mod:`mcq.study.heartbeat`). Workers do not
+touch MLflow: the command's process logs their finished trials (:class:`mcq.study.tracking.ChildRuns`).
 
 Ctrl-C (SIGINT) or SIGTERM while a trial trains ends that trial as FAIL with the reason
 recorded and stops the worker; arriving anywhere else (asking, telling, logging) it lets that
@@ -23,7 +24,6 @@ from dataclasses import dataclass, field
 
 from optuna.trial import TrialState
 
-from mcq.settings import TrackingSettings
 from mcq.study.definition import StudyDefinition
 
 __all__ = ["WorkerJob", "WorkerStats", "run_worker", "run_workers"]
@@ -39,9 +39,6 @@ class WorkerJob:
     grace_seconds: int
     definition: StudyDefinition
     run_cfg: dict
-    tracking: TrackingSettings | None
-    parent_run_id: str | None
-    child_tags: dict
     trials_before: int
 
 
@@ -52,7 +49,6 @@ class WorkerStats:
     states: dict = field(default_factory=dict)
     seconds: float = 0.0
     objective_seconds: float = 0.0
-    tracking_seconds: float = 0.0
     lock_seconds: float = 0.0
     interrupted: bool = False
     error: str | None = None
@@ -93,11 +89,16 @@ def _quiet():
     warnings.filterwarnings("ignore", message="The ``noload`` loader strategy")
 
 
-def run_worker(job: WorkerJob, index: int, echo=print, handle_signals: bool = True) -> WorkerStats:
-    """The worker loop; returns its statistics (never raises for a failing trial)."""
+def run_worker(
+    job: WorkerJob, index: int, echo=print, handle_signals: bool = True, after_trial=None, in_process: bool = True
+) -> WorkerStats:
+    """The worker loop; returns its statistics (never raises for a failing trial).
+
+    ``after_trial()`` runs after each trial is told (the in-process worker logs its child run there).
+    """
     import optuna
 
-    from mcq.study.heartbeat import Heartbeat, fail_stale
+    from mcq.study.heartbeat import COMMAND_ATTR, STARTED_ATTR, Heartbeat, fail_stale
     from mcq.study.objective import trial_objective
     from mcq.study.pruner import build_pruner
     from mcq.study.sampler import build_sampler, worker_seed
@@ -114,17 +115,15 @@ def run_worker(job: WorkerJob, index: int, echo=print, handle_signals: bool = Tr
     study_id = storage.get_study_id_from_name(job.study_name)
     lock = StudyLock(job.storage_url, job.study_name)
     objective = trial_objective(defn, job.run_cfg)
-    logger = None
-    if job.tracking is not None and job.parent_run_id:
-        from mcq.study.tracking import TrialLogger
-
-        logger = TrialLogger(job.tracking, job.parent_run_id, job.study_name, defn.space, job.child_tags)
     worker_id = f"{socket.gethostname()}:{os.getpid()}"
+    # The command that logs this worker's trials: the spawning process, or this one in-process.
+    command_id = f"{socket.gethostname()}:{os.getpid() if in_process else os.getppid()}"
 
     def claimed(trial):
         trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
         storage.record_heartbeat(trial_id)
-        trial.set_user_attr("worker", worker_id)
+        trial.set_user_attr(COMMAND_ATTR, command_id)
+        trial.set_user_attr(STARTED_ATTR, worker_id)  # last, after the beat: see heartbeat.fail_stale
         claimed.trial_id = trial_id
 
     signals = _Signals() if handle_signals else None
@@ -132,7 +131,7 @@ def run_worker(job: WorkerJob, index: int, echo=print, handle_signals: bool = Tr
         if signals:
             signals.__enter__()
         while not (signals and signals.stop):
-            fail_stale(study)
+            fail_stale(study, storage, job.grace_seconds)
             trial = claim_trial(study, lock, defn.n_trials, claimed)
             if trial is None:
                 break
@@ -162,11 +161,11 @@ def run_worker(job: WorkerJob, index: int, echo=print, handle_signals: bool = Tr
             stats.trials += 1
             stats.states[frozen.state.name] = stats.states.get(frozen.state.name, 0) + 1
             echo(_line(job.study_name, frozen, time.perf_counter() - t0))
+            if after_trial is not None:
+                after_trial()
             if interrupted:
                 stats.interrupted = True
                 break
-            if logger is not None:
-                logger.log(frozen)
     except KeyboardInterrupt:
         stats.interrupted = True
     finally:
@@ -175,7 +174,6 @@ def run_worker(job: WorkerJob, index: int, echo=print, handle_signals: bool = Tr
             stats.interrupted = stats.interrupted or signals.stop
         lock.close()
         stats.lock_seconds = lock.wait_seconds
-        stats.tracking_seconds = logger.seconds if logger is not None else 0.0
         stats.seconds = time.perf_counter() - started
     return stats
 
@@ -201,16 +199,25 @@ def _line(study_name: str, t, seconds: float) -> str:
 def _process_main(job: WorkerJob, index: int, queue) -> None:
     """Entry point of a spawned worker process: run the loop, hand the statistics back."""
     try:
-        stats = run_worker(job, index, echo=lambda s: print(s, flush=True))
+        stats = run_worker(job, index, echo=lambda s: print(s, flush=True), in_process=False)
     except BaseException as exc:  # report instead of dying silently; the parent decides
         stats = WorkerStats(worker=index, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
     queue.put(stats)
 
 
-def run_workers(job: WorkerJob, n: int, echo=print) -> list[WorkerStats]:
-    """Run ``n`` workers: in this process for one, else as spawned processes; wait for all."""
+def run_workers(job: WorkerJob, n: int, echo=print, tick=None, on_start=None) -> list[WorkerStats]:
+    """Run ``n`` workers: in this process for one, else as spawned processes; wait for all.
+
+    ``on_start()`` runs once the worker processes are starting (so that this process's own
+    set-up, such as opening the MLflow parent run, overlaps their start-up), or before the
+    in-process worker. ``tick(pids)`` is called after each in-process trial, or about twice a
+    second while spawned workers run and once after they ended, with the workers' process ids.
+    """
     if n == 1:
-        return [run_worker(job, 0, echo)]
+        if on_start is not None:
+            on_start()
+        after = (lambda: tick({os.getpid()})) if tick is not None else None
+        return [run_worker(job, 0, echo, after_trial=after)]
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
@@ -231,8 +238,20 @@ def run_workers(job: WorkerJob, n: int, echo=print) -> list[WorkerStats]:
     try:
         for p in procs:
             p.start()
+        pids = {p.pid for p in procs}
+        if on_start is not None:
+            try:
+                on_start()
+            except BaseException:
+                for p in procs:
+                    p.terminate()  # SIGTERM: each ends its current trial as FAIL, like Ctrl-C
+                for p in procs:
+                    p.join()
+                raise
         results: dict[int, WorkerStats] = {}
         while len(results) < n:
+            if tick is not None:
+                tick(pids)
             try:
                 s = queue.get(timeout=0.5)
                 results[s.worker] = s
@@ -246,6 +265,8 @@ def run_workers(job: WorkerJob, n: int, echo=print) -> list[WorkerStats]:
                             results[i] = WorkerStats(worker=i, error=f"worker process exited with code {p.exitcode}")
         for p in procs:
             p.join()
+        if tick is not None:
+            tick(pids)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
