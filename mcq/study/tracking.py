@@ -309,8 +309,9 @@ def study_figures(study) -> dict:
                 out[name] = exc
                 continue
             fig = np.atleast_1d(ax).flat[0].figure
-            fig.set_size_inches(max(fig.get_size_inches()[0], 8), max(fig.get_size_inches()[1], 5))
-            fig.tight_layout()
+            if name != "slice":  # the slice plot places its own colour bar; a re-layout would cover a panel
+                fig.set_size_inches(max(fig.get_size_inches()[0], 8), max(fig.get_size_inches()[1], 5))
+                fig.tight_layout()
         out[name] = fig
     return out
 
