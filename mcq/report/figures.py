@@ -190,7 +190,7 @@ def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: 
         ax.set_ylabel("reward per episode over the run")
         ax.set_title(f"{p}: min / mean / max reward\n(median, bars 25-75% of runs)", fontsize=9)
         ax.set_ylim(-205, 5)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="upper right")
     fig.suptitle(title, fontsize=11)
     return fig
 
