@@ -25,11 +25,11 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
     from mcq.training import engine_for, train
 
     settings = settings_from_dict(cfg)
-    progress, bar = _progress(settings.run.max_episodes, show_progress)
-    try:
+    with _Progress(settings.run.max_episodes, show_progress) as progress:
         if not settings.tracking.enabled:
             started = time.perf_counter()
             result = train(settings, progress)
+            progress.close()
             from mcq.metrics import summary_metrics
 
             summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
@@ -42,30 +42,43 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
         with RunTracker(settings.tracking, run_name(settings), settings.to_dict(), run_tags(settings, engine)) as tracker:
             started = time.perf_counter()
             result = train(settings, progress)
-            if bar is not None:
-                bar.close()
-                bar = None
+            progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
         _report(result, summary, tracker.run_id, settings, echo)
         return result, summary, tracker.run_id
-    finally:
-        if bar is not None:
-            bar.close()
 
 
-def _progress(total: int, show: bool):
-    if not show:
-        return None, None
-    from tqdm import tqdm
+class _Progress:
+    """Episode progress bar, created on the first report so that set-up time is not counted.
 
-    bar = tqdm(total=total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True)
-    done = [0]
+    tqdm's ``delay`` keeps it hidden on runs shorter than a second.
+    """
 
-    def progress(episode: int) -> None:
-        bar.update(episode - done[0])
-        done[0] = episode
+    def __init__(self, total: int, show: bool):
+        self.total, self.show = total, show
+        self.bar = None
+        self.done = 0
 
-    return progress, bar
+    def __call__(self, episode: int) -> None:
+        if not self.show:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True)
+        self.bar.update(episode - self.done)
+        self.done = episode
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self) -> "_Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _report(result, summary, run_id, settings, echo) -> None:

@@ -30,7 +30,11 @@ def q_table_figure(result: RunResult) -> plt.Figure:
     s = result.settings
     low, high = s.channel_bounds()
     tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
-    fig, axes = plt.subplots(len(tables), 4, figsize=(15, 3.2 * len(tables)), squeeze=False, layout="constrained")
+    # A fixed layout: the constrained layout engine doubled the figure's cost, and every run draws it.
+    rows = len(tables)
+    fig, axes = plt.subplots(rows, 4, figsize=(16, 3.3 * rows + 0.6), squeeze=False)
+    fig.subplots_adjust(left=0.05, right=0.97, bottom=0.5 / (3.3 * rows + 0.6) + 0.04, top=1 - 0.55 / (3.3 * rows + 0.6),
+                        wspace=0.38, hspace=0.42)
     method = ""
     for row, (ep, table) in enumerate(tables):
         p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
@@ -50,7 +54,11 @@ def q_table_figure(result: RunResult) -> plt.Figure:
         cb.ax.set_yticklabels(["left", "none", "right"])
         for a in range(4):
             axes[row, a].set_xlabel(f"{p.axes[0]} (position units)")
-            axes[row, a].set_ylabel(f"{p.axes[1]} (position units / step)" if p.axes[1] != "-" else "(no velocity channel)")
+            if p.axes[1] == "-":
+                axes[row, a].set_ylabel("(no velocity channel)")
+                axes[row, a].set_yticks([])
+            else:
+                axes[row, a].set_ylabel(f"{p.axes[1]} (position units / step)")
     fig.suptitle(
         f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})", fontsize=11
     )

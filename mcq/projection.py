@@ -55,9 +55,6 @@ def project_xv(table: QTableData, channels, bins, low, high) -> Projection:
     np.add.at(counts, flat, 1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         vals = (sums / counts[:, None]).reshape(nx, nv, 3)
-    if len(channels) == 2:
-        method = "visited states"
-    else:
-        others = [c for i, c in enumerate(channels) if i not in (ix, iv)]
-        method = f"mean over visited states of {', '.join(others)}"
+    others = [c for i, c in enumerate(channels) if i not in (ix, iv)]
+    method = f"mean over visited states of {', '.join(others)}" if others else "visited states"
     return Projection(vals, axes, ext, method)

@@ -371,6 +371,10 @@ def settings_from_dict(cfg: dict) -> Settings:
     )
 
     settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
+    if settings.n_states * 3 >= 2**63:  # state indices and the init hash's (state, action) are 64-bit
+        raise ConfigError(
+            "discretizer.bins", list(bins_t), f"{settings.n_states} cells overflow a 64-bit state index; allowed: fewer bins"
+        )
     if engine == "fast" and (reason := fast_engine_unsupported(settings)) is not None:
         raise ConfigError("engine", engine, f"{reason}; allowed: gym, auto")
     if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:

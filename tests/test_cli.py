@@ -81,6 +81,23 @@ def test_bad_input_in_a_real_process_exits_2_without_traceback(tmp_path, args):
     assert not _runs(f"sqlite:///{tmp_path / 'mlflow.db'}")
 
 
+def _store_status(db):
+    """Run statuses read straight from the SQLite file, read-only.
+
+    An MlflowClient would run the store's schema migrations while the child process is
+    still running them itself, and the two would race.
+    """
+    import sqlite3
+
+    if not db.exists():
+        return []
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
+            return [row[0] for row in con.execute("SELECT status FROM runs")]
+    except sqlite3.Error:  # tables not created yet
+        return []
+
+
 def test_ctrl_c_ends_the_run_as_killed(tmp_path):
     import signal
     import time
@@ -93,14 +110,7 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     deadline = time.monotonic() + 120
     try:
-        while time.monotonic() < deadline:
-            if (tmp_path / "mlflow.db").exists():
-                try:
-                    runs = _runs(uri)
-                except Exception:  # the store is still being created
-                    runs = []
-                if runs and runs[0].info.status == "RUNNING":
-                    break
+        while time.monotonic() < deadline and _store_status(tmp_path / "mlflow.db") != ["RUNNING"]:
             time.sleep(0.3)
         time.sleep(1.0)  # let training start
         proc.send_signal(signal.SIGINT)

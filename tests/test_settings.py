@@ -61,3 +61,9 @@ def test_table_kind_follows_the_budget(compose):
     assert not settings_from_dict(compose("agent.table=sparse")).dense_table
     tiny = settings_from_dict(compose("modality=fm1", "agent.max_table_mb=0.001"))
     assert not tiny.dense_table
+
+
+def test_a_grid_too_large_for_64_bit_state_indices_is_refused(compose):
+    with pytest.raises(ConfigError, match="discretizer.bins=.*overflow a 64-bit state index"):
+        settings_from_dict(compose("modality=fm3", "discretizer.bins=2000"))
+    assert settings_from_dict(compose("modality=fm3", "discretizer.bins=1000")).n_states == 1000**6
