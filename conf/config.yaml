@@ -22,6 +22,8 @@ tracking:
   experiment: mcq
   enabled: true
   tags: {}                # extra MLflow tags (experiment overlays set experiment: <name>)
+  figures: true           # draw and log the run's figures
+  series_every: 1         # log every k-th episode of episode_reward/epsilon (artifacts keep all)
 
 hydra:
   job:

@@ -39,7 +39,10 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
         from mcq.tracking import RunTracker, run_name, run_tags
 
         engine = engine_for(settings)  # 'auto' resolved: the tag names the engine that runs
-        with RunTracker(settings.tracking, run_name(settings), settings.to_dict(), run_tags(settings, engine)) as tracker:
+        with RunTracker(
+            settings.tracking, run_name(settings), settings.to_dict(), run_tags(settings, engine),
+            figures=settings.tracking.figures,
+        ) as tracker:
             started = time.perf_counter()
             result = train(settings, progress)
             progress.close()

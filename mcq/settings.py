@@ -136,6 +136,11 @@ class TrackingSettings:
     """Log the run to MLflow at all."""
     tags: tuple[tuple[str, str], ...] = ()
     """Extra MLflow tags of the run (an experiment overlay sets ``experiment: exp3``)."""
+    figures: bool = True
+    """Draw and log the run's figures (a sweep of hundreds of runs may skip them: the
+    report redraws them from the artifacts, and they cost more than the training)."""
+    series_every: int = 1
+    """Log every k-th episode of the per-episode series (the artifacts keep every episode)."""
 
 
 @dataclass(frozen=True)
@@ -366,8 +371,16 @@ def settings_from_dict(cfg: dict) -> Settings:
     tags = t.get("tags") or {}
     if not isinstance(tags, dict):
         raise ConfigError("tracking.tags", tags, "allowed: a mapping of tag name -> value")
+    figures = t.get("figures", True)
+    if not isinstance(figures, bool):
+        raise ConfigError("tracking.figures", figures, "allowed: true, false")
     tracking = TrackingSettings(
-        uri=uri, experiment=experiment, enabled=enabled, tags=tuple((str(k), str(v)) for k, v in tags.items())
+        uri=uri,
+        experiment=experiment,
+        enabled=enabled,
+        tags=tuple((str(k), str(v)) for k, v in tags.items()),
+        figures=figures,
+        series_every=_integer("tracking.series_every", t.get("series_every", 1), 1),
     )
 
     settings = Settings(env, modality, discretizer, agent, run, engine, tracking)

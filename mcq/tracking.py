@@ -155,9 +155,10 @@ class RunTracker:
         )
         ts = int(time.time() * 1000)
         series = [Metric(k, float(v), ts, 0) for k, v in summary.items()]
-        eps = np.arange(1, result.episodes + 1)
-        series += [Metric("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards)]
-        series += [Metric("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons)]
+        k = s.tracking.series_every
+        eps = np.arange(k, result.episodes + 1, k)
+        series += [Metric("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards[k - 1 :: k])]
+        series += [Metric("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons[k - 1 :: k])]
         steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
         for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
             series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]

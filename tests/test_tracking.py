@@ -79,3 +79,14 @@ def test_a_run_that_raises_is_never_left_running(compose, mlflow_uri, exc, statu
     run = MlflowClient(mlflow_uri).get_run(tracker.run_id)
     assert run.info.status == status
     assert run.data.metrics["partial"] == 1.0 and run.data.params["agent.alpha"] == "0.1"
+
+
+def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
+    result, _, run_id = _run(compose, mlflow_uri, "run.max_episodes=23", "tracking.figures=false",
+                             "tracking.series_every=5")
+    client = MlflowClient(mlflow_uri)
+    names = {a.path for a in client.list_artifacts(run_id)}
+    assert "figures" not in names and "episodes.npz" in names
+    hist = client.get_metric_history(run_id, "episode_reward")
+    assert [m.step for m in hist] == [5, 10, 15, 20]
+    assert [m.value for m in hist] == result.rewards[4::5].tolist()

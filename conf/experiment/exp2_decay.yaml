@@ -25,6 +25,8 @@ run:
 tracking:
   tags:
     experiment: exp2
+  figures: false     # hundreds of runs: the report redraws the figures from the artifacts
+  series_every: 10   # thin MLflow's per-episode series; episodes.npz keeps every episode
 
 hydra:
   sweeper:
