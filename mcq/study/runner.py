@@ -188,7 +188,8 @@ def run_study(
         texts = {"summary.txt": table + "\n", "best.json": json.dumps(_best_dict(study, defn, baseline), indent=2, default=str)}
         status = "KILLED" if interrupted else ("FAILED" if code else "FINISHED")
         t1 = time.perf_counter()
-        finish_parent(tracking, parent, study, metrics, tags, texts, figures=not interrupted, status=status)
+        figures = not interrupted and getattr(tracking, "figures", True)  # tracking.figures=false skips them
+        finish_parent(tracking, parent, study, metrics, tags, texts, figures=figures, status=status)
         parts["final"] = time.perf_counter() - t1 + (t1 - t0 - parts["sync"])
 
     in_process = options.workers == 1
