@@ -75,7 +75,9 @@ def postgres_url():
 
 
 def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
-    args = study_args(tmp_path, "engine=gym", "run.max_episodes=30", "study.n_trials=8", storage=postgres_url)
+    # The grid study: the two commands must also split the grid, never run a point twice.
+    args = study_args(tmp_path, "study=paper_grid", "engine=gym", "run.max_episodes=30", "study.n_trials=8",
+                      storage=postgres_url)
     cmd = [sys.executable, "-m", "mcq.study", *args]
     from mlflow.tracking import MlflowClient
 
@@ -86,8 +88,9 @@ def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
              for _ in range(2)]
     outs = [p.communicate(timeout=180)[0] for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
-    ts = trials(postgres_url)
+    ts = trials(postgres_url, "paper_grid-fm0")
     assert states(ts) == {"COMPLETE": 8}
+    assert len({tuple(sorted(t.params.items())) for t in ts}) == 8
     assert sorted(t.number for t in ts) == list(range(8))
     assert len({t.user_attrs["worker"] for t in ts}) == 2  # both "machines" took trials
     parents, kids = children(f"sqlite:///{tmp_path / 'mlflow.db'}")

@@ -26,13 +26,18 @@ SAMPLERS = {
 }
 
 
-def worker_seed(seed: int, worker: int, trials_before: int) -> int:
+def worker_seed(defn, worker: int, trials_before: int) -> int:
     """The sampler seed of one worker process.
 
     Two workers with one seed would propose the same startup trials, and a resumed sampler
     re-seeded like the first run would repeat its random trials; mixing in the worker index
     and the study's trial count avoids both, and one worker on a fresh study is reproducible.
+    The grid sampler is the exception: its seed shuffles the grid, and trial number i runs
+    grid point i, so every worker must shuffle it alike or they run points twice.
     """
+    seed = defn.sampler.seed
+    if defn.sampler.name == "grid":
+        return seed
     return int(np.random.SeedSequence([seed, worker, trials_before]).generate_state(1)[0])
 
 

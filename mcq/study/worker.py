@@ -110,7 +110,7 @@ def run_worker(
     stats = WorkerStats(worker=index)
     defn = job.definition
     storage = open_storage(job.storage_url, job.heartbeat_seconds, job.grace_seconds)
-    sampler = build_sampler(defn, seed=worker_seed(defn.sampler.seed, index, job.trials_before))
+    sampler = build_sampler(defn, seed=worker_seed(defn, index, job.trials_before))
     study = optuna.load_study(study_name=job.study_name, storage=storage, sampler=sampler, pruner=build_pruner(defn))
     study_id = storage.get_study_id_from_name(job.study_name)
     lock = StudyLock(job.storage_url, job.study_name)
@@ -157,7 +157,7 @@ def run_worker(
                     if signals:
                         signals.interruptible = False
             stats.objective_seconds += time.perf_counter() - t0
-            frozen = study.tell(trial, value if state == TrialState.COMPLETE else None, state=state)
+            frozen = _tell(study, storage, claimed.trial_id, trial, value if state == TrialState.COMPLETE else None, state)
             stats.trials += 1
             stats.states[frozen.state.name] = stats.states.get(frozen.state.name, 0) + 1
             echo(_line(job.study_name, frozen, time.perf_counter() - t0))
@@ -176,6 +176,21 @@ def run_worker(
         stats.lock_seconds = lock.wait_seconds
         stats.seconds = time.perf_counter() - started
     return stats
+
+
+def _tell(study, storage, trial_id: int, trial, value, state):
+    """``study.tell``, also when the sampler asks the study to stop.
+
+    The grid sampler calls ``study.stop()`` once the last grid point is told, which Optuna only
+    allows inside ``optimize``; the trial is stored before that (``tell`` stores it in a
+    ``finally``), and the trial budget ends the study anyway, so the refusal is dropped.
+    """
+    try:
+        return study.tell(trial, value, state=state)
+    except RuntimeError as exc:
+        if "Study.stop" not in str(exc):
+            raise
+        return storage.get_trial(trial_id)
 
 
 def _record_error(trial, message: str) -> None:
