@@ -15,7 +15,7 @@ import json
 from mcq.study.definition import StudyDefinition, baseline_config
 from mcq.study.objective import SeedResult, evaluate
 
-__all__ = ["Baseline", "baseline_attr", "stored_baseline", "evaluate_baseline"]
+__all__ = ["Baseline", "baseline_attr", "stored_baseline", "latest_baseline", "evaluate_baseline"]
 
 
 class Baseline:
@@ -42,15 +42,26 @@ def stored_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline | N
     return Baseline(d["value"], d["seeds"], d["values"]) if d else None
 
 
+def latest_baseline(study) -> Baseline | None:
+    """The baseline the study's last invocation evaluated (what a comparison shows)."""
+    key = study.user_attrs.get("mcq.baseline")
+    d = study.user_attrs.get(key) if key else None
+    return Baseline(d["value"], d["seeds"], d["values"]) if d else None
+
+
 def evaluate_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline:
     """The stored baseline, or train it now and store it."""
+    key = baseline_attr(defn, run_cfg)
     found = stored_baseline(study, defn, run_cfg)
     if found is not None:
+        if study.user_attrs.get("mcq.baseline") != key:
+            study.set_user_attr("mcq.baseline", key)
         return found
     cfg = baseline_config(defn, run_cfg)
     value, results = evaluate(cfg, defn)
     b = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg))
-    study.set_user_attr(baseline_attr(defn, run_cfg), b.to_attr())
+    study.set_user_attr(key, b.to_attr())
+    study.set_user_attr("mcq.baseline", key)
     return b
 
 

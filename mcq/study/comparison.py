@@ -19,16 +19,16 @@ __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure"
 
 class ModalityBest:
     def __init__(self, modality: str, study, defn: StudyDefinition):
-        from mcq.study.baseline import stored_baseline
+        from mcq.study.baseline import latest_baseline
 
         self.modality = modality
         self.study = study
         self.counts = state_counts(study)
         self.best = best_trial(study)
         self.params = defn.space.from_optuna(self.best.params) if self.best else {}
-        self.seeds = seed_values(self.best.user_attrs, defn.seeds) if self.best else []
-        run_cfg = study.user_attrs.get("mcq.run_config")
-        self.baseline = stored_baseline(study, defn, run_cfg) if run_cfg else None
+        seeds = study.user_attrs.get("mcq.seeds", list(defn.seeds))  # the study's own, whatever this command says
+        self.seeds = seed_values(self.best.user_attrs, seeds) if self.best else []
+        self.baseline = latest_baseline(study)
 
     @property
     def value(self) -> float | None:
@@ -72,8 +72,9 @@ def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
     lines = ["  ".join(str(v).ljust(w) for v, w in zip(r, widths)).rstrip() for r in [head, *rows]]
     return (
-        f"comparison of '{defn.definition}' studies: objective = {defn.objective.statistic} episodes_to_solve "
-        f"over seeds {','.join(map(str, defn.seeds))} (paper: the shared fixed parameters, same seeds)\n" + "\n".join(lines)
+        f"comparison of '{defn.definition}' studies: best trial vs the paper's shared fixed parameters on the same seeds\n"
+        + "\n".join(f"  {b.modality}: {b.study.user_attrs.get('mcq.objective', '?')}" for b in bests)
+        + "\n" + "\n".join(lines)
     )
 
 

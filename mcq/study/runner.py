@@ -73,6 +73,7 @@ def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings:
             study.set_user_attr("mcq.modality", settings.modality.label)
             study.set_user_attr("mcq.run_config", json.loads(json.dumps(run_cfg, default=str)))
             study.set_user_attr("mcq.objective", defn.describe_objective(settings))
+            study.set_user_attr("mcq.seeds", list(defn.seeds))
         elif found != fingerprint:
             raise ConfigError(
                 "study.name", name,
@@ -189,7 +190,13 @@ def run_study(
         status = "KILLED" if interrupted else ("FAILED" if code else "FINISHED")
         t1 = time.perf_counter()
         figures = not interrupted and getattr(tracking, "figures", True)  # tracking.figures=false skips them
-        finish_parent(tracking, parent, study, metrics, tags, texts, figures=figures, status=status)
+        try:
+            finish_parent(tracking, parent, study, metrics, tags, texts, figures=figures, status=status)
+        except KeyboardInterrupt:  # never leave the parent RUNNING
+            from mlflow.tracking import MlflowClient
+
+            MlflowClient(tracking_uri=tracking.uri).set_terminated(parent, status="KILLED")
+            raise
         parts["final"] = time.perf_counter() - t1 + (t1 - t0 - parts["sync"])
 
     in_process = options.workers == 1
