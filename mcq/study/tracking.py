@@ -294,10 +294,15 @@ def study_figures(study) -> dict:
     import optuna.visualization.matplotlib as ovm
     from optuna.exceptions import ExperimentalWarning
 
+    from optuna.importance import FanovaImportanceEvaluator
+
+    def importances(s):  # seeded, so the same study always draws the same importances
+        return ovm.plot_param_importances(s, evaluator=FanovaImportanceEvaluator(seed=0))
+
     out = {}
     for name, fn in (
         ("optimization_history", ovm.plot_optimization_history),
-        ("param_importances", ovm.plot_param_importances),
+        ("param_importances", importances),
         ("slice", ovm.plot_slice),
     ):
         with warnings.catch_warnings():
