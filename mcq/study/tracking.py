@@ -294,15 +294,10 @@ def study_figures(study) -> dict:
     import optuna.visualization.matplotlib as ovm
     from optuna.exceptions import ExperimentalWarning
 
-    from optuna.importance import FanovaImportanceEvaluator
-
-    def importances(s):  # seeded, so the same study always draws the same importances
-        return ovm.plot_param_importances(s, evaluator=FanovaImportanceEvaluator(seed=0))
-
     out = {}
     for name, fn in (
         ("optimization_history", ovm.plot_optimization_history),
-        ("param_importances", importances),
+        ("param_importances", ovm.plot_param_importances),
         ("slice", ovm.plot_slice),
     ):
         with warnings.catch_warnings():
