@@ -97,19 +97,7 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
     seconds = time.perf_counter() - started
     n = int(carry[0])
     rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
-    rewards, lengths, won, epsilons = episodes
-    return RunResult(
-        settings=settings,
-        engine="fast",
-        rewards=rewards[:n],
-        lengths=lengths[:n],
-        won=won[:n],
-        epsilons=epsilons[:n],
-        q_table=table.data(),
-        snapshots=snapshots,
-        trajectories=Trajectories(
-            rec_eps, np.concatenate([[0], np.cumsum(rec_rows)]).astype(np.int64), rec_x, rec_v, rec_a
-        ),
-        train_seconds=seconds,
-        q_table_bytes=table.nbytes,
+    trajectories = Trajectories(
+        rec_eps, np.concatenate([[0], np.cumsum(rec_rows)]).astype(np.int64), rec_x, rec_v, rec_a
     )
+    return RunResult.from_buffers(settings, "fast", n, episodes, table, snapshots, trajectories, seconds)

@@ -110,23 +110,13 @@ def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -
     finally:
         env.close()
     seconds = time.perf_counter() - started
-    n = episode
-    return RunResult(
-        settings=settings,
-        engine="gym",
-        rewards=rewards[:n],
-        lengths=lengths[:n],
-        won=won[:n],
-        epsilons=epsilons[:n],
-        q_table=table.data(),
-        snapshots=snapshots,
-        trajectories=Trajectories(
-            np.asarray(rec_eps, dtype=np.int64),
-            np.asarray(rec_off, dtype=np.int64),
-            np.asarray(rec_x, dtype=np.float32),
-            np.asarray(rec_v, dtype=np.float32),
-            np.asarray(rec_a, dtype=np.int8),
-        ),
-        train_seconds=seconds,
-        q_table_bytes=table.nbytes,
+    trajectories = Trajectories(
+        np.asarray(rec_eps, dtype=np.int64),
+        np.asarray(rec_off, dtype=np.int64),
+        np.asarray(rec_x, dtype=np.float32),
+        np.asarray(rec_v, dtype=np.float32),
+        np.asarray(rec_a, dtype=np.int8),
+    )
+    return RunResult.from_buffers(
+        settings, "gym", episode, (rewards, lengths, won, epsilons), table, snapshots, trajectories, seconds
     )

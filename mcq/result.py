@@ -52,6 +52,20 @@ class RunResult:
     train_seconds: float = 0.0
     q_table_bytes: int = 0
 
+    @classmethod
+    def from_buffers(cls, settings, engine, n, episodes, table, snapshots, trajectories, seconds) -> "RunResult":
+        """The result of an engine that filled per-episode buffers sized for ``max_episodes``.
+
+        ``episodes`` is (rewards, lengths, won, epsilons); only the ``n`` episodes run are
+        kept, and ``table`` (a :class:`mcq.q_table.QTable`) is exported storage-free.
+        """
+        rewards, lengths, won, epsilons = (a[:n] for a in episodes)
+        return cls(
+            settings=settings, engine=engine, rewards=rewards, lengths=lengths, won=won, epsilons=epsilons,
+            q_table=table.data(), snapshots=snapshots, trajectories=trajectories, train_seconds=seconds,
+            q_table_bytes=table.nbytes,
+        )
+
     @property
     def episodes(self) -> int:
         return int(self.rewards.size)
