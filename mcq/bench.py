@@ -34,7 +34,12 @@ __all__ = ["WORKLOADS", "main"]
 WORKLOADS = (
     ("FM0, 10 bins, dense", {"modality": {"name": "fm0"}, "discretizer": {"bins": 10}}, 250, 20_000),
     ("FM2, 10 bins, dense", {"modality": {"name": "fm2"}, "discretizer": {"bins": 10}}, 150, 10_000),
-    ("FM3, 25 bins, sparse", {"modality": {"name": "fm3"}, "discretizer": {"bins": 25}, "agent": {"table": "sparse"}}, 150, 10_000),
+    (
+        "FM3, 25 bins, sparse",
+        {"modality": {"name": "fm3"}, "discretizer": {"bins": 25}, "agent": {"table": "sparse"}},
+        150,
+        10_000,
+    ),
 )
 _NEVER = 10**9
 
@@ -142,7 +147,7 @@ def _threads(settings_pair, repeats: int) -> tuple[float, float, float]:
         sequential.append(steps / (time.perf_counter() - t))
         results = [None, None]
 
-        def work(i):
+        def work(i, results=results):
             results[i] = train(settings_pair[i])
 
         workers = [threading.Thread(target=work, args=(i,)) for i in range(2)]
@@ -164,7 +169,9 @@ def _load() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mcq.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="measurements per number (median); gym gets 3 at most")
-    parser.add_argument("--quick", action="store_true", help="tiny workloads, one repeat, no cold compile: checks that it runs")
+    parser.add_argument(
+        "--quick", action="store_true", help="tiny workloads, one repeat, no cold compile: checks that it runs"
+    )
     parser.add_argument("--probe", choices=("start", "rss"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.probe:
@@ -182,7 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     train(_settings(WORKLOADS[0][1], "gym", 1))
 
     print()
-    head = f"{'workload':22s} {'episodes gym/fast':>17s} {'gym steps/s':>12s} {'fast steps/s':>13s} {'ratio':>7s}   per CPU second: gym, fast, ratio"
+    head = (
+        f"{'workload':22s} {'episodes gym/fast':>17s} {'gym steps/s':>12s} {'fast steps/s':>13s} {'ratio':>7s}"
+        "   per CPU second: gym, fast, ratio"
+    )
     print(head)
     print("-" * len(head))
     for label, config, gym_episodes, fast_episodes in WORKLOADS:
@@ -204,7 +214,9 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="mcq-bench-numba-") as cache:
             cold = _probe("start", cache)
             warm = [_probe("start", cache) for _ in range(3)]
-        print(f"  cold cache: compile {cold['first'] - cold['second']:.2f} s (the kernel and the core functions it calls)")
+        print(
+            f"  cold cache: compile {cold['first'] - cold['second']:.2f} s (the kernel and the core functions it calls)"
+        )
     mid = {k: statistics.median(w[k] for w in warm) for k in warm[0]}
     print(
         f"  warm cache: extra {mid['first'] - mid['second']:.2f} s on the first run, + numba's start "

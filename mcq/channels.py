@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mcq.mountain_car import FORCE, GRAVITY, MAX_POSITION, MAX_SPEED, MIN_POSITION
+
 __all__ = [
     "CHANNELS",
     "MODALITIES",
@@ -35,13 +37,6 @@ MODALITIES: dict[str, tuple[str, ...]] = {
     "fm3": ("x", "v", "x_prev", "v_prev", "dx", "dv"),
     "fm4": ("x",),
 }
-
-# MountainCar-v0's constants (gymnasium/envs/classic_control/mountain_car.py).
-MIN_POSITION = -1.2
-MAX_POSITION = 0.6
-MAX_SPEED = 0.07
-FORCE = 0.001
-GRAVITY = 0.0025
 
 # Bounds per channel. "physical" uses the environment's bounds for the state channels
 # and the tightest bounds one ordinary step allows for the deltas: |dx| <= max_speed
@@ -75,13 +70,23 @@ def channel_ids(channels) -> np.ndarray:
     return np.asarray(ids, dtype=np.int64)
 
 
-def channel_bounds(channels, mode: str = "physical") -> tuple[np.ndarray, np.ndarray]:
-    """Low and high bound of each named channel under a bounds mode."""
+def channel_bounds(channels, mode: str = "physical", overrides=()) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high bound of each named channel: the bounds mode, then per-channel ``overrides``.
+
+    ``overrides`` is a sequence of ``(channel, low, high)`` (a modality's ``bounds``, such as the
+    paper code's FM4 that squeezed velocity into position's bounds). This is the one place
+    channel bounds are decided: the grid, the observation wrapper's space and the figures' axes
+    all come from here.
+    """
     if mode not in BOUNDS_MODES:
         raise ValueError(f"unknown bounds mode {mode!r}; allowed: {', '.join(BOUNDS_MODES)}")
+    channels = list(channels)
     table = BOUNDS_MODES[mode]
     low = np.array([table[c][0] for c in channels], dtype=np.float64)
     high = np.array([table[c][1] for c in channels], dtype=np.float64)
+    for name, lo, hi in overrides:
+        i = channels.index(name)
+        low[i], high[i] = lo, hi
     return low, high
 
 

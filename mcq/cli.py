@@ -40,7 +40,10 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
 
         engine = engine_for(settings)  # 'auto' resolved: the tag names the engine that runs
         with RunTracker(
-            settings.tracking, run_name(settings), settings.to_dict(), run_tags(settings, engine),
+            settings.tracking,
+            run_name(settings),
+            settings.to_dict(),
+            run_tags(settings, engine),
             figures=settings.tracking.figures,
         ) as tracker:
             started = time.perf_counter()
@@ -77,7 +80,7 @@ class _Progress:
             self.bar.close()
             self.bar = None
 
-    def __enter__(self) -> "_Progress":
+    def __enter__(self) -> _Progress:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -57,7 +57,9 @@ def _expand(overrides: list[str]) -> list[list[str]]:
 
 def _one_line(exc: BaseException, override_list: list[str], defaults: dict) -> ConfigError:
     text = str(exc)
-    m = re.search(r"Could not override '([^']+)'", text) or re.search(r"Could not append to config\. An item is already at '([^']+)'", text)
+    m = re.search(r"Could not override '([^']+)'", text) or re.search(
+        r"Could not append to config\. An item is already at '([^']+)'", text
+    )
     if m:
         key = m.group(1)
         value = next((o.split("=", 1)[1] for o in override_list if o.lstrip("+~").split("=", 1)[0] == key), "?")
@@ -77,9 +79,7 @@ def _one_line(exc: BaseException, override_list: list[str], defaults: dict) -> C
     return ConfigError("overrides", " ".join(override_list), first)
 
 
-def check_overrides(
-    conf_dir: Path, config_name: str, overrides: list[str], validate: Callable[[dict], object]
-) -> None:
+def check_overrides(conf_dir: Path, config_name: str, overrides: list[str], validate: Callable[[dict], object]) -> None:
     """Compose and validate every value a command line asks for; raise :class:`ConfigError`."""
     overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
     try:

@@ -28,7 +28,7 @@ class UniformGrid:
     scale: np.ndarray  # bins / (high - low), for the O(1) first guess
 
     @classmethod
-    def build(cls, low, high, bins) -> "UniformGrid":
+    def build(cls, low, high, bins) -> UniformGrid:
         low = np.asarray(low, dtype=np.float64)
         high = np.asarray(high, dtype=np.float64)
         bins = np.broadcast_to(np.asarray(bins, dtype=np.int64), low.shape).copy()

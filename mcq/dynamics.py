@@ -15,14 +15,19 @@ import math
 import numpy as np
 from numba import njit
 
-from mcq.channels import FORCE, GRAVITY, MAX_POSITION, MAX_SPEED, MIN_POSITION
+from mcq.mountain_car import (
+    FORCE,
+    GOAL_POSITION,
+    GOAL_VELOCITY,
+    GRAVITY,
+    MAX_POSITION,
+    MAX_SPEED,
+    MIN_POSITION,
+    RESET_HIGH,
+    RESET_LOW,
+)
 
-__all__ = ["GOAL_POSITION", "GOAL_VELOCITY", "RESET_LOW", "RESET_HIGH", "step", "reset_position", "rollout"]
-
-GOAL_POSITION = 0.5
-GOAL_VELOCITY = 0.0
-RESET_LOW = -0.6
-RESET_HIGH = -0.4
+__all__ = ["step", "reset_position", "rollout"]
 
 
 @njit(cache=True, nogil=True)

@@ -28,7 +28,7 @@ class FeedbackChannels(gym.ObservationWrapper):
         ((3,), 0.0)
     """
 
-    def __init__(self, env: gym.Env, channels, bounds: str = "physical"):
+    def __init__(self, env: gym.Env, channels, bounds: str = "physical", overrides=()):
         if not isinstance(env.observation_space, gym.spaces.Box) or env.observation_space.shape != (2,):
             raise TypeError(
                 f"FeedbackChannels needs a Box observation of shape (2,) (x, v), got {env.observation_space}"
@@ -38,7 +38,7 @@ class FeedbackChannels(gym.ObservationWrapper):
         super().__init__(env)
         self.channels = tuple(channels)
         self._ids = channel_ids(self.channels)
-        low, high = channel_bounds(self.channels, bounds)
+        low, high = channel_bounds(self.channels, bounds, overrides)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float64)
         self._prev: np.ndarray | None = None
 

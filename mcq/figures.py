@@ -15,12 +15,12 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
 from mcq.metrics import episodes_to_solve, window_stats  # noqa: E402
+from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
 from mcq.projection import project_xv  # noqa: E402
 from mcq.result import RunResult  # noqa: E402
 
 __all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "run_figures"]
 
-GOAL_POSITION = 0.5
 ACTION_NAMES = ("0: left", "1: none", "2: right")
 _ACTION_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange"])
 
@@ -33,17 +33,28 @@ def q_table_figure(result: RunResult) -> plt.Figure:
     # A fixed layout: the constrained layout engine doubled the figure's cost, and every run draws it.
     rows = len(tables)
     fig, axes = plt.subplots(rows, 4, figsize=(16, 3.3 * rows + 0.6), squeeze=False)
-    fig.subplots_adjust(left=0.05, right=0.97, bottom=0.5 / (3.3 * rows + 0.6) + 0.04, top=1 - 0.55 / (3.3 * rows + 0.6),
-                        wspace=0.38, hspace=0.42)
+    fig.subplots_adjust(
+        left=0.05,
+        right=0.97,
+        bottom=0.5 / (3.3 * rows + 0.6) + 0.04,
+        top=1 - 0.55 / (3.3 * rows + 0.6),
+        wspace=0.38,
+        hspace=0.42,
+    )
     method = ""
     for row, (ep, table) in enumerate(tables):
         p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
         method = p.method
         vals = p.values
-        vmin, vmax = np.nanmin(vals) if np.isfinite(vals).any() else 0, np.nanmax(vals) if np.isfinite(vals).any() else 1
+        vmin, vmax = (
+            np.nanmin(vals) if np.isfinite(vals).any() else 0,
+            np.nanmax(vals) if np.isfinite(vals).any() else 1,
+        )
         for a in range(3):
             ax = axes[row, a]
-            im = ax.imshow(vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis")
+            im = ax.imshow(
+                vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis"
+            )
             ax.set_title(f"episode {ep}: Q(action {ACTION_NAMES[a]})", fontsize=9)
             fig.colorbar(im, ax=ax, shrink=0.85)
         greedy = np.where(np.isfinite(vals).all(axis=2), np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2), np.nan)
@@ -60,7 +71,8 @@ def q_table_figure(result: RunResult) -> plt.Figure:
             else:
                 axes[row, a].set_ylabel(f"{p.axes[1]} (position units / step)")
     fig.suptitle(
-        f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})", fontsize=11
+        f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})",
+        fontsize=11,
     )
     return fig
 
@@ -78,9 +90,9 @@ def trajectory_figure(result: RunResult) -> plt.Figure:
             ax.plot(x, v, lw=0.6, alpha=0.6)
             ax.plot(x[0], v[0], "o", color="black", ms=3)
             ax.plot(x[-1], v[-1], "o", color="red", ms=3)
-        ax.axvline(GOAL_POSITION, color="red", lw=1.2, ls="--", label="goal x = 0.5")
-        ax.set_xlim(-1.25, 0.65)
-        ax.set_ylim(-0.075, 0.075)
+        ax.axvline(GOAL_POSITION, color="red", lw=1.2, ls="--", label=f"goal x = {GOAL_POSITION:g}")
+        ax.set_xlim(MIN_POSITION - 0.05, MAX_POSITION + 0.05)
+        ax.set_ylim(-MAX_SPEED * 1.07, MAX_SPEED * 1.07)
         ax.set_xlabel("x (position)")
         ax.set_ylabel("v (velocity)")
         if idx.size:
@@ -105,8 +117,15 @@ def reward_figure(result: RunResult) -> plt.Figure:
         # each window spans (end - every, end]: draw it as a flat step over that span
         xs = np.append(steps - s.run.stats_every, steps[-1])
         w = s.run.stats_every
-        ax.fill_between(xs, np.append(lo, lo[-1]), np.append(hi, hi[-1]), step="post", alpha=0.2, color="tab:blue",
-                        label=f"min-max per {w} episodes")
+        ax.fill_between(
+            xs,
+            np.append(lo, lo[-1]),
+            np.append(hi, hi[-1]),
+            step="post",
+            alpha=0.2,
+            color="tab:blue",
+            label=f"min-max per {w} episodes",
+        )
         ax.plot(xs, np.append(mean, mean[-1]), drawstyle="steps-post", color="tab:blue", label=f"mean per {w} episodes")
     solve = episodes_to_solve(result.won, s.run.wins_to_solve)
     if solve is not None:
@@ -123,7 +142,9 @@ def epsilon_figure(result: RunResult) -> plt.Figure:
     ax.plot(np.arange(1, result.episodes + 1), result.epsilons, color="tab:purple")
     ax.set_xlabel("episode")
     ax.set_ylabel("epsilon (probability of a random action)")
-    ax.set_title(f"Epsilon per episode (start {result.settings.agent.epsilon:g}, decay {result.settings.agent.epsilon_decay:g})")
+    ax.set_title(
+        f"Epsilon per episode (start {result.settings.agent.epsilon:g}, decay {result.settings.agent.epsilon_decay:g})"
+    )
     return fig
 
 

@@ -53,12 +53,15 @@ class GreedyPolicy:
         return int(np.argmax(self.values(state)))  # argmax takes the first maximum
 
 
-def greedy_trajectories(settings: Settings, table: QTableData, starts: Sequence[int] = EVAL_STARTS) -> tuple[Trajectories, np.ndarray]:
+def greedy_trajectories(
+    settings: Settings, table: QTableData, starts: Sequence[int] = EVAL_STARTS
+) -> tuple[Trajectories, np.ndarray]:
     """Play one greedy episode per start seed; returns the (x, v) paths and whether each won."""
     env = FeedbackChannels(
         gym.make(settings.env.id, max_episode_steps=settings.env.max_episode_steps),
         settings.modality.channels,
         settings.discretizer.bounds,
+        settings.modality.bounds,
     )
     grid = settings.grid()
     policy = GreedyPolicy(settings, table)

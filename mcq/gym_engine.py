@@ -34,6 +34,7 @@ def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -
         gym.make(settings.env.id, max_episode_steps=settings.env.max_episode_steps),
         settings.modality.channels,
         settings.discretizer.bounds,
+        settings.modality.bounds,
     )
     grid = settings.grid()
     low, bins, edges, scale = grid.low, grid.bins, grid.edges, grid.scale

@@ -19,18 +19,19 @@ import os
 import numpy as np
 from numba import njit
 
-from mcq import channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule
+from mcq import channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule
 from mcq.channels import channel_values
 from mcq.discretizer import grid_index
 from mcq.dynamics import reset_position, step
 from mcq.exploration import next_epsilon
+from mcq.mountain_car import STEP_REWARD
 from mcq.q_learning import greedy_action, td_target, td_update
 from mcq.q_table import N_ACTIONS, table_grow, table_slot
 from mcq.stop_rule import next_streak
 
 __all__ = ["REWARD", "run_episodes", "refresh_cache"]
 
-REWARD = -1.0  # MountainCar-v0's reward of every step
+REWARD = STEP_REWARD
 
 # Two core functions inlined into the loop by numba rather than called: LLVM declines to
 # inline them (loops, branches), and a call costs more than their work. The table lookup's
@@ -139,7 +140,9 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
                     nxt = grid_index(ch, low, bins, edges, scale)
                 grown = False
                 # Staying in the same cell (most steps on a coarse grid) needs no lookup.
-                s_next = s if nxt == state else _table_slot(dense, keys, values, visited, count, nxt, key, q_low, q_high)
+                s_next = (
+                    s if nxt == state else _table_slot(dense, keys, values, visited, count, nxt, key, q_low, q_high)
+                )
                 if s_next < 0:
                     break
                 target = td_target(values, s_next, REWARD, terminated, gamma, goal_reward)
@@ -175,7 +178,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
     return (episode, streak, epsilon), keys, values, n_kept, n_rows
 
 
-_COMPILED_IN = (channels, discretizer, dynamics, exploration, q_learning, q_table, stop_rule)
+_COMPILED_IN = (channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule)
 
 
 def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:

@@ -133,7 +133,7 @@ class QTableData:
     def dense(self) -> bool:
         return self.full is not None
 
-    def equals(self, other: "QTableData") -> bool:
+    def equals(self, other: QTableData) -> bool:
         """Bitwise equality of the learned rows (the storage may differ)."""
         return (
             self.n_states == other.n_states

@@ -30,7 +30,7 @@ class Trajectories:
         a, b = self.offsets[i], self.offsets[i + 1]
         return self.x[a:b], self.v[a:b], self.action[a:b]
 
-    def equals(self, other: "Trajectories") -> bool:
+    def equals(self, other: Trajectories) -> bool:
         return all(
             np.array_equal(getattr(self, n), getattr(other, n)) for n in ("episodes", "offsets", "x", "v", "action")
         )
@@ -53,7 +53,7 @@ class RunResult:
     q_table_bytes: int = 0
 
     @classmethod
-    def from_buffers(cls, settings, engine, n, episodes, table, snapshots, trajectories, seconds) -> "RunResult":
+    def from_buffers(cls, settings, engine, n, episodes, table, snapshots, trajectories, seconds) -> RunResult:
         """The result of an engine that filled per-episode buffers sized for ``max_episodes``.
 
         ``episodes`` is (rewards, lengths, won, epsilons); only the ``n`` episodes run are
@@ -61,8 +61,16 @@ class RunResult:
         """
         rewards, lengths, won, epsilons = (a[:n] for a in episodes)
         return cls(
-            settings=settings, engine=engine, rewards=rewards, lengths=lengths, won=won, epsilons=epsilons,
-            q_table=table.data(), snapshots=snapshots, trajectories=trajectories, train_seconds=seconds,
+            settings=settings,
+            engine=engine,
+            rewards=rewards,
+            lengths=lengths,
+            won=won,
+            epsilons=epsilons,
+            q_table=table.data(),
+            snapshots=snapshots,
+            trajectories=trajectories,
+            train_seconds=seconds,
             q_table_bytes=table.nbytes,
         )
 

@@ -157,11 +157,7 @@ class Settings:
 
     def channel_bounds(self):
         """Low and high bound of each channel: the bounds mode, then the modality's overrides."""
-        low, high = channel_bounds(self.modality.channels, self.discretizer.bounds)
-        for name, lo, hi in self.modality.bounds:
-            i = self.modality.channels.index(name)
-            low[i], high[i] = lo, hi
-        return low, high
+        return channel_bounds(self.modality.channels, self.discretizer.bounds, self.modality.bounds)
 
     def grid(self) -> UniformGrid:
         low, high = self.channel_bounds()
@@ -211,6 +207,7 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 
 # --- validation -----------------------------------------------------------------------
 
+
 def _section(d: Any, name: str, cls) -> dict:
     if d is None:
         return {}
@@ -219,7 +216,9 @@ def _section(d: Any, name: str, cls) -> dict:
     allowed = [f.name for f in fields(cls)]
     for k in d:
         if k not in allowed:
-            raise ConfigError(f"{name}.{k}", d[k], f"unknown config key; allowed keys in '{name}': {', '.join(allowed)}")
+            raise ConfigError(
+                f"{name}.{k}", d[k], f"unknown config key; allowed keys in '{name}': {', '.join(allowed)}"
+            )
     return d
 
 
@@ -296,7 +295,9 @@ def settings_from_dict(cfg: dict) -> Settings:
     bounds = []
     for c, lh in overrides.items():
         if c not in channels:
-            raise ConfigError(f"modality.bounds.{c}", lh, f"allowed: bounds only for this modality's channels ({', '.join(channels)})")
+            raise ConfigError(
+                f"modality.bounds.{c}", lh, f"allowed: bounds only for this modality's channels ({', '.join(channels)})"
+            )
         if not isinstance(lh, (list, tuple)) or len(lh) != 2:
             raise ConfigError(f"modality.bounds.{c}", lh, "allowed: [low, high] with low < high")
         lo = _number(f"modality.bounds.{c}", lh[0])
@@ -336,7 +337,9 @@ def settings_from_dict(cfg: dict) -> Settings:
         epsilon_decay=_number(
             "agent.epsilon_decay", a.get("epsilon_decay", 0.35), 0, 1, lo_open=True, what=", 0 < epsilon_decay <= 1"
         ),
-        epsilon_min=_number("agent.epsilon_min", a.get("epsilon_min", 0.0), 0, epsilon, what=", 0 <= epsilon_min <= epsilon"),
+        epsilon_min=_number(
+            "agent.epsilon_min", a.get("epsilon_min", 0.0), 0, epsilon, what=", 0 <= epsilon_min <= epsilon"
+        ),
         q_init=(q_lo, q_hi),
         goal_reward=_number("agent.goal_reward", a.get("goal_reward", 0.0)),
         max_table_mb=_number("agent.max_table_mb", a.get("max_table_mb", 256.0), 0, None, lo_open=True, what=", > 0"),
@@ -386,15 +389,19 @@ def settings_from_dict(cfg: dict) -> Settings:
     settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
     if settings.n_states * 3 >= 2**63:  # state indices and the init hash's (state, action) are 64-bit
         raise ConfigError(
-            "discretizer.bins", list(bins_t), f"{settings.n_states} cells overflow a 64-bit state index; allowed: fewer bins"
+            "discretizer.bins",
+            list(bins_t),
+            f"{settings.n_states} cells overflow a 64-bit state index; allowed: fewer bins",
         )
     if engine == "fast" and (reason := fast_engine_unsupported(settings)) is not None:
         raise ConfigError("engine", engine, f"{reason}; allowed: gym, auto")
     if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:
         need = dense_bytes(settings.n_states) / 2**20
         raise ConfigError(
-            "agent.table", "dense",
-            f"a dense table of {settings.n_states} states needs {need:.0f} MB > agent.max_table_mb={agent.max_table_mb:g}; "
+            "agent.table",
+            "dense",
+            f"a dense table of {settings.n_states} states needs {need:.0f} MB "
+            f"> agent.max_table_mb={agent.max_table_mb:g}; "
             "allowed: sparse, auto, or a larger agent.max_table_mb",
         )
     return settings

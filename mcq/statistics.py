@@ -74,7 +74,12 @@ def bootstrap_mean_ci(values: np.ndarray, confidence: float = 0.95, n_resamples:
     if np.ptp(v) == 0:  # BCa is undefined on constant data; the interval is the point
         return (float(v[0]), float(v[0]))
     res = stats.bootstrap(
-        (v,), np.mean, confidence_level=confidence, n_resamples=n_resamples, method="BCa", rng=np.random.default_rng(seed)
+        (v,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=n_resamples,
+        method="BCa",
+        rng=np.random.default_rng(seed),
     )
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
 
@@ -127,7 +132,9 @@ def config_stats(
         mean_ci=bootstrap_mean_ci(solved, confidence, seed=seed),
         best_streak_max=int(streaks.max()) if streaks.size else 0,
         best_streak_median=float(np.median(streaks)) if streaks.size else float("nan"),
-        mean_reward_before_solve=float(np.mean(mean_rewards_before_solve)) if len(mean_rewards_before_solve) else float("nan"),
+        mean_reward_before_solve=float(np.mean(mean_rewards_before_solve))
+        if len(mean_rewards_before_solve)
+        else float("nan"),
     )
 
 
@@ -150,7 +157,9 @@ class Comparison:
     effect: float
 
 
-def compare(a: np.ndarray, b: np.ndarray, alternative: str = "two-sided", names: tuple[str, str] = ("a", "b")) -> Comparison:
+def compare(
+    a: np.ndarray, b: np.ndarray, alternative: str = "two-sided", names: tuple[str, str] = ("a", "b")
+) -> Comparison:
     """Mann-Whitney U of ``a`` against ``b`` with Cliff's delta derived from U."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)

@@ -35,7 +35,7 @@ import numpy as np
 from scipy import stats
 from scipy.spatial.distance import jensenshannon
 
-from mcq.channels import MAX_POSITION, MAX_SPEED, MIN_POSITION
+from mcq.mountain_car import MAX_POSITION, MAX_SPEED, MIN_POSITION
 
 __all__ = ["GRID", "visitation", "distance_matrix", "Similarity", "similarity"]
 
@@ -119,8 +119,13 @@ def similarity(hists: Mapping[str, Sequence[np.ndarray]], n_resamples: int = 999
             return b - w
 
         res = stats.permutation_test(
-            samples, statistic, permutation_type="independent", alternative="greater",
-            n_resamples=n_resamples, vectorized=False, rng=np.random.default_rng(seed),
+            samples,
+            statistic,
+            permutation_type="independent",
+            alternative="greater",
+            n_resamples=n_resamples,
+            vectorized=False,
+            rng=np.random.default_rng(seed),
         )
         p = float(res.pvalue)
     excess = pb / pw - 1.0 if pw > 0 else (0.0 if pb == 0 else float("inf"))

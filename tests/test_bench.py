@@ -6,5 +6,13 @@ from mcq.bench import main
 def test_quick_benchmark_prints_every_section(capsys):
     assert main(["--quick"]) == 0
     out = capsys.readouterr().out
-    for text in ("FM0, 10 bins, dense", "FM3, 25 bins, sparse", "gym steps/s", "fast steps/s", "warm cache", "two threads", "peak RSS"):
+    for text in (
+        "FM0, 10 bins, dense",
+        "FM3, 25 bins, sparse",
+        "gym steps/s",
+        "fast steps/s",
+        "warm cache",
+        "two threads",
+        "peak RSS",
+    ):
         assert text in out

@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from mcq.channels import MIN_POSITION
 from mcq.dynamics import reset_position, rollout, step
+from mcq.mountain_car import MIN_POSITION
 from mcq.seeding import env_rng
 
 
@@ -96,3 +96,20 @@ def test_step_is_the_documented_update():
     position, velocity, terminated = step(-0.5, 0.0, 2)
     v = 0.0 + 0.001 + np.cos(3 * -0.5) * -0.0025
     assert velocity == v and position == -0.5 + v and not terminated
+
+
+def test_mountain_car_constants_are_gymnasiums():
+    """mcq.mountain_car is the one home of these numbers; they must be Gymnasium's own."""
+    from mcq import mountain_car as mc
+
+    env = gym.make(mc.ENV_ID)
+    car = env.unwrapped
+    assert (car.min_position, car.max_position, car.max_speed) == (mc.MIN_POSITION, mc.MAX_POSITION, mc.MAX_SPEED)
+    assert (car.force, car.gravity) == (mc.FORCE, mc.GRAVITY)
+    assert (car.goal_position, car.goal_velocity) == (mc.GOAL_POSITION, mc.GOAL_VELOCITY)
+    assert env.spec.max_episode_steps == mc.MAX_EPISODE_STEPS
+    assert env.spec.reward_threshold == mc.REWARD_THRESHOLD
+    env.reset(seed=0)
+    _, reward, *_ = env.step(1)
+    assert reward == mc.STEP_REWARD
+    env.close()

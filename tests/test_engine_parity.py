@@ -18,19 +18,73 @@ from mcq.training import train
 
 CASES = {
     "fm0-10-dense-physical": ("modality=fm0", "discretizer.bins=10", "agent.table=dense", "run.seed=0"),
-    "fm0-25-sparse-paper": ("modality=fm0", "discretizer.bins=25", "agent.table=sparse", "discretizer.bounds=paper", "run.seed=1"),
-    "fm0-10-sparse-explore": ("modality=fm0", "agent.table=sparse", "agent.epsilon_decay=0.97", "agent.epsilon_min=0.05", "run.seed=2"),
+    "fm0-25-sparse-paper": (
+        "modality=fm0",
+        "discretizer.bins=25",
+        "agent.table=sparse",
+        "discretizer.bounds=paper",
+        "run.seed=1",
+    ),
+    "fm0-10-sparse-explore": (
+        "modality=fm0",
+        "agent.table=sparse",
+        "agent.epsilon_decay=0.97",
+        "agent.epsilon_min=0.05",
+        "run.seed=2",
+    ),
     "fm1-10-dense-paper": ("modality=fm1", "discretizer.bounds=paper", "agent.table=dense", "run.seed=3"),
-    "fm1-25-sparse-physical": ("modality=fm1", "discretizer.bins=25", "agent.table=sparse", "agent.epsilon_decay=0.9", "run.seed=4"),
-    "fm2-10-sparse-physical": ("modality=fm2", "agent.table=sparse", "agent.gamma=1.0", "agent.goal_reward=1.0", "run.seed=5"),
-    "fm2-25-dense-physical": ("modality=fm2", "discretizer.bins=25", "agent.table=dense", "agent.q_init=[-1.0,0.0]", "run.seed=6"),
-    "fm2-25-sparse-paper": ("modality=fm2", "discretizer.bins=25", "discretizer.bounds=paper", "agent.table=sparse", "run.seed=7"),
+    "fm1-25-sparse-physical": (
+        "modality=fm1",
+        "discretizer.bins=25",
+        "agent.table=sparse",
+        "agent.epsilon_decay=0.9",
+        "run.seed=4",
+    ),
+    "fm2-10-sparse-physical": (
+        "modality=fm2",
+        "agent.table=sparse",
+        "agent.gamma=1.0",
+        "agent.goal_reward=1.0",
+        "run.seed=5",
+    ),
+    "fm2-25-dense-physical": (
+        "modality=fm2",
+        "discretizer.bins=25",
+        "agent.table=dense",
+        "agent.q_init=[-1.0,0.0]",
+        "run.seed=6",
+    ),
+    "fm2-25-sparse-paper": (
+        "modality=fm2",
+        "discretizer.bins=25",
+        "discretizer.bounds=paper",
+        "agent.table=sparse",
+        "run.seed=7",
+    ),
     "fm3-10-dense-physical": ("modality=fm3", "agent.table=dense", "run.record_every=1", "run.seed=8"),
-    "fm3-25-sparse-paper": ("modality=fm3", "discretizer.bins=25", "discretizer.bounds=paper", "agent.epsilon_decay=0.99",
-                            "agent.epsilon_min=0.2", "run.seed=9"),
-    "fm3-25-sparse-physical": ("modality=fm3", "discretizer.bins=25", "agent.alpha=1.0", "env.max_episode_steps=60", "run.seed=10"),
+    "fm3-25-sparse-paper": (
+        "modality=fm3",
+        "discretizer.bins=25",
+        "discretizer.bounds=paper",
+        "agent.epsilon_decay=0.99",
+        "agent.epsilon_min=0.2",
+        "run.seed=9",
+    ),
+    "fm3-25-sparse-physical": (
+        "modality=fm3",
+        "discretizer.bins=25",
+        "agent.alpha=1.0",
+        "env.max_episode_steps=60",
+        "run.seed=10",
+    ),
     "fm4-10-dense-physical": ("modality=fm4", "agent.table=dense", "run.seed=11"),
-    "fm4-25-sparse-paper": ("modality=fm4", "discretizer.bins=25", "discretizer.bounds=paper", "agent.table=sparse", "run.seed=12"),
+    "fm4-25-sparse-paper": (
+        "modality=fm4",
+        "discretizer.bins=25",
+        "discretizer.bounds=paper",
+        "agent.table=sparse",
+        "run.seed=12",
+    ),
     "fm4_paper-10-dense": ("modality=fm4_paper", "agent.table=dense", "run.record_every=7", "run.seed=13"),
     "fm4_paper-25-sparse": ("modality=fm4_paper", "discretizer.bins=25", "agent.table=sparse", "run.seed=14"),
     "custom-x-dv-20x5": ("modality.channels=[x,dv]", "discretizer.bins=[20,5]", "agent.table=sparse", "run.seed=15"),
@@ -75,8 +129,16 @@ def test_short_runs_are_identical(compose, case):
 
 def test_runs_across_sparse_table_growths_are_identical(compose):
     # 1024 slots hold 512 states: this run grows the table twice, mid-episode (rows move).
-    a, b = _both(compose, "modality=fm3", "discretizer.bins=25", "agent.epsilon_decay=0.99", "agent.epsilon_min=0.2",
-                 "run.seed=9", "run.max_episodes=150", "run.snapshot_episodes=[30,149]")
+    a, b = _both(
+        compose,
+        "modality=fm3",
+        "discretizer.bins=25",
+        "agent.epsilon_decay=0.99",
+        "agent.epsilon_min=0.2",
+        "run.seed=9",
+        "run.max_episodes=150",
+        "run.snapshot_episodes=[30,149]",
+    )
     assert_same_run(a, b)
     assert a.states_visited > 1024 and not a.q_table.dense
 
@@ -99,8 +161,16 @@ def test_short_solves_are_identical(compose, seed, table):
 def test_dense_and_sparse_storage_give_identical_fast_runs(compose, modality, bins):
     runs = {}
     for table in ("dense", "sparse"):
-        cfg = compose("engine=fast", "tracking.enabled=false", f"modality={modality}", f"discretizer.bins={bins}",
-                      f"agent.table={table}", "agent.epsilon_decay=0.9", "run.max_episodes=300", "run.seed=21")
+        cfg = compose(
+            "engine=fast",
+            "tracking.enabled=false",
+            f"modality={modality}",
+            f"discretizer.bins={bins}",
+            f"agent.table={table}",
+            "agent.epsilon_decay=0.9",
+            "run.max_episodes=300",
+            "run.seed=21",
+        )
         runs[table] = train(settings_from_dict(cfg))
     d, s = runs["dense"], runs["sparse"]
     for name in ("rewards", "lengths", "won", "epsilons"):
@@ -111,7 +181,14 @@ def test_dense_and_sparse_storage_give_identical_fast_runs(compose, modality, bi
 
 def test_dense_and_sparse_storage_give_identical_gym_runs_past_a_growth(compose):
     # The reference must hold too once a sparse table has grown (rows move on growth).
-    common = ("engine=gym", "tracking.enabled=false", "modality=fm2", "discretizer.bins=25", "run.max_episodes=150", "run.seed=1")
+    common = (
+        "engine=gym",
+        "tracking.enabled=false",
+        "modality=fm2",
+        "discretizer.bins=25",
+        "run.max_episodes=150",
+        "run.seed=1",
+    )
     d = train(settings_from_dict(compose(*common, "agent.table=dense")))
     s = train(settings_from_dict(compose(*common, "agent.table=sparse")))
     assert s.states_visited > 512

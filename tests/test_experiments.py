@@ -52,8 +52,9 @@ def test_the_sweep_runs_every_seed(short):
 
 def test_exp1_is_a_grid_of_four_parameters_with_the_papers_best_values_at_the_ends():
     sweep = _sweep(_compose_with_hydra("exp1"))
-    bins, alpha, gamma, decay = (sorted(map(float, sweep[k])) for k in
-                                 ("discretizer.bins", "agent.alpha", "agent.gamma", "agent.epsilon_decay"))
+    bins, alpha, gamma, decay = (
+        sorted(map(float, sweep[k])) for k in ("discretizer.bins", "agent.alpha", "agent.gamma", "agent.epsilon_decay")
+    )
     assert all(len(v) >= 2 for v in (bins, alpha, gamma, decay))
     assert bins[0] == 10 and alpha[-1] == 0.2 and gamma[-1] == 0.95 and decay[-1] == 0.35
 

@@ -56,7 +56,12 @@ def test_bad_input_gives_the_same_error_on_either_engine(compose):
 
 
 def test_progress_chunks_do_not_change_the_run(compose, monkeypatch):
-    overrides = ("run.max_episodes=700", "run.wins_to_solve=3", "agent.epsilon_decay=0.9", "run.snapshot_episodes=[10,400]")
+    overrides = (
+        "run.max_episodes=700",
+        "run.wins_to_solve=3",
+        "agent.epsilon_decay=0.9",
+        "run.snapshot_episodes=[10,400]",
+    )
     plain = train(_fast(compose, *overrides))
     monkeypatch.setattr(mcq.fast_engine, "CHUNK_EPISODES", 7)
     seen = []
@@ -75,7 +80,9 @@ def test_generators_are_passed_in_not_global(compose):
 
 
 def test_two_threads_give_the_sequential_results(compose):
-    settings = [_fast(compose, "modality=fm2", "discretizer.bins=25", "run.max_episodes=400", f"run.seed={s}") for s in (3, 4)]
+    settings = [
+        _fast(compose, "modality=fm2", "discretizer.bins=25", "run.max_episodes=400", f"run.seed={s}") for s in (3, 4)
+    ]
     sequential = [train(s) for s in settings]
     threaded = [None, None]
 
@@ -110,7 +117,9 @@ def test_kernel_cache_is_dropped_when_a_core_module_changes(tmp_path):
     import textwrap
 
     (tmp_path / "dep.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef f():\n    return 1\n")
-    (tmp_path / "top.py").write_text("from numba import njit\nfrom dep import f\n\n@njit(cache=True)\ndef g():\n    return f()\n")
+    (tmp_path / "top.py").write_text(
+        "from numba import njit\nfrom dep import f\n\n@njit(cache=True)\ndef g():\n    return f()\n"
+    )
     probe = textwrap.dedent(
         """
         import sys

@@ -19,11 +19,25 @@ from mcq.report.html import SECTIONS
 
 # A modality sweep that solves fast: long episodes and three wins in a row make the optimistic
 # agent solve within ~100 episodes, so the trajectory measure has solved agents to compare.
-EXP3 = ["+experiment=exp3", "seeds=3", "modality=fm0,fm2,fm4", "discretizer.bins=8", "run.max_episodes=120",
-        "env.max_episode_steps=1000", "run.wins_to_solve=3"]
+EXP3 = [
+    "+experiment=exp3",
+    "seeds=3",
+    "modality=fm0,fm2,fm4",
+    "discretizer.bins=8",
+    "run.max_episodes=120",
+    "env.max_episode_steps=1000",
+    "run.wins_to_solve=3",
+]
 EXP2 = ["+experiment=exp2", "seeds=2", "agent.epsilon_decay=0.35,0.99", "run.max_episodes=30"]
-EXP1 = ["+experiment=exp1", "seeds=1", "discretizer.bins=8,10", "agent.alpha=0.1", "agent.gamma=0.95",
-        "agent.epsilon_decay=0.2,0.35", "run.max_episodes=30"]
+EXP1 = [
+    "+experiment=exp1",
+    "seeds=1",
+    "discretizer.bins=8,10",
+    "agent.alpha=0.1",
+    "agent.gamma=0.95",
+    "agent.epsilon_decay=0.2,0.35",
+    "run.max_episodes=30",
+]
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +62,19 @@ def store_with_study(store):
     root, uri = store
     mp = pytest.MonkeyPatch()
     mp.chdir(root)
-    assert study_main(["study=tuned", "modality=fm0", "study.n_trials=2", "study.seeds=2", "run.max_episodes=30",
-                       f"tracking.uri={uri}"]) == 0
+    assert (
+        study_main(
+            [
+                "study=tuned",
+                "modality=fm0",
+                "study.n_trials=2",
+                "study.seeds=2",
+                "run.max_episodes=30",
+                f"tracking.uri={uri}",
+            ]
+        )
+        == 0
+    )
     mp.undo()
     return store
 
@@ -119,8 +144,14 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     out, report = _report(store, "exp3", capsys, "seed=1")
     assert report["tuned"]["rows"] == [] and "No studies found" in report["tuned"]["note"]
     html, figures = _check_page(out, report)
-    assert {"fig2_q_table.png", "fig3_trajectories.png", "fig8_reward.png", "fig9_solve.png",
-            "fig10_trajectories.png", "trajectory_similarity.png"} <= figures
+    assert {
+        "fig2_q_table.png",
+        "fig3_trajectories.png",
+        "fig8_reward.png",
+        "fig9_solve.png",
+        "fig10_trajectories.png",
+        "trajectory_similarity.png",
+    } <= figures
     assert report["varying"] == ["modality"]
     direct = _direct(store[1], "exp3")
     assert report["runs"] == 9 and len(report["table"]) == 3
@@ -207,7 +238,10 @@ def test_exp1_report_draws_the_grid(store, capsys):
     "args, fragment",
     [
         (["experiment=exp9"], "experiment=exp9 is not allowed; no finished runs tagged experiment=exp9"),
-        (["experiment=exp3", "colour=red"], "colour=red is not allowed; unknown key; allowed: experiment, study, tracking.uri"),
+        (
+            ["experiment=exp3", "colour=red"],
+            "colour=red is not allowed; unknown key; allowed: experiment, study, tracking.uri",
+        ),
         (["experiment=exp3", "seed=x"], "seed=x is not allowed; allowed: an integer run seed"),
         (["experiment=exp3", "seed=99"], "seed=99 is not allowed; allowed: a seed of"),
         (["experiment=exp3", "log=maybe"], "log=maybe is not allowed; allowed: true, false"),

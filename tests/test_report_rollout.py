@@ -20,8 +20,10 @@ def test_visited_rows_and_hashed_initial_values_rebuild_the_whole_table(compose)
 
 
 def test_greedy_episodes_are_the_same_from_a_dense_or_a_sparse_table(compose):
-    runs = [settings_from_dict(compose("run.max_episodes=60", f"agent.table={kind}", "tracking.enabled=false"))
-            for kind in ("dense", "sparse")]
+    runs = [
+        settings_from_dict(compose("run.max_episodes=60", f"agent.table={kind}", "tracking.enabled=false"))
+        for kind in ("dense", "sparse")
+    ]
     tables = [train(s).q_table for s in runs]
     (a, won_a), (b, won_b) = (greedy_trajectories(s, t, starts=(7, 8, 9)) for s, t in zip(runs, tables))
     assert a.equals(b) and np.array_equal(won_a, won_b)

@@ -99,7 +99,9 @@ def test_monotone_and_cannot_solve():
 def _spiral(rng, turns, noise):
     t = np.linspace(0, turns * 2 * np.pi, 400)
     r = t / t[-1]
-    return -0.5 + 0.6 * r * np.cos(t) + rng.normal(0, noise, t.size), 0.06 * r * np.sin(t) + rng.normal(0, noise / 20, t.size)
+    return -0.5 + 0.6 * r * np.cos(t) + rng.normal(0, noise, t.size), 0.06 * r * np.sin(t) + rng.normal(
+        0, noise / 20, t.size
+    )
 
 
 def test_visitation_and_distances():
@@ -115,8 +117,10 @@ def test_similarity_separates_modalities_only_when_they_differ():
     s = similarity(same, n_resamples=199)
     assert abs(s.excess) < 0.1 and s.p_value > 0.05
     assert len(s.within) == 2 and set(s.between) == {("fm0", "fm1")}
-    apart = {"fm0": [visitation(*_spiral(rng, 1, 0.02)) for _ in range(6)],
-             "fm1": [visitation(*_spiral(rng, 3, 0.02)) for _ in range(6)]}
+    apart = {
+        "fm0": [visitation(*_spiral(rng, 1, 0.02)) for _ in range(6)],
+        "fm1": [visitation(*_spiral(rng, 3, 0.02)) for _ in range(6)],
+    }
     s = similarity(apart, n_resamples=199)
     assert s.excess > 0.25 and s.p_value < 0.05
     rules = Rules(min_solved=3)

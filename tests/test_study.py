@@ -30,12 +30,25 @@ def test_every_shipped_study_composes_and_validates(name):
 def test_tuned_space_searches_beyond_the_paper_and_maps_values_into_the_config():
     run_cfg, _, defn, _, _ = _parsed("study=tuned")
     by = {p.label: p for p in defn.space.params}
-    assert set(by) == {"agent.epsilon_decay", "agent.alpha", "agent.gamma", "agent.epsilon", "agent.q_init[1]", "discretizer.bins"}
+    assert set(by) == {
+        "agent.epsilon_decay",
+        "agent.alpha",
+        "agent.gamma",
+        "agent.epsilon",
+        "agent.q_init[1]",
+        "discretizer.bins",
+    }
     decay = by["agent.epsilon_decay"]
     assert decay.high == 0.9999 and decay.log == "complement" and decay.name == "1-agent.epsilon_decay"
     assert defn.sampler.name == "tpe" and defn.pruner.name == "median" and defn.n_trials == 100 and len(defn.seeds) == 5
-    fixed = {"1-agent.epsilon_decay": 0.001, "agent.alpha": 0.3, "1-agent.gamma": 0.01, "agent.epsilon": 0.5,
-             "agent.q_init[1]": 4.0, "discretizer.bins": 12}
+    fixed = {
+        "1-agent.epsilon_decay": 0.001,
+        "agent.alpha": 0.3,
+        "1-agent.gamma": 0.01,
+        "agent.epsilon": 0.5,
+        "agent.q_init[1]": 4.0,
+        "discretizer.bins": 12,
+    }
     values = defn.space.suggest(optuna.trial.FixedTrial(fixed))
     cfg = defn.space.apply(run_cfg, values)
     assert cfg["agent"]["epsilon_decay"] == pytest.approx(0.999) and cfg["agent"]["gamma"] == pytest.approx(0.99)
@@ -53,20 +66,44 @@ def test_paper_grid_is_a_full_grid_without_pruning():
     "args, fragment",
     [
         (["study=nope"], "study=nope is not allowed; unknown study; allowed: paper_grid, tuned"),
-        (["study.space.agent.alpha.low=0"], "study.space.agent.alpha.low=0 is not allowed; allowed: low > 0 on a log scale"),
-        (["study.space.agent.alpha.high=1.5"], "study.space.agent.alpha.high=1.5 is not allowed; agent.alpha allowed: 0 < alpha <= 1"),
-        (["study.space.agent.epsilon.low=0.9", "study.space.agent.epsilon.high=0.2"], "study.space.agent.epsilon=[0.9,0.2] is not allowed; allowed: low < high"),
+        (
+            ["study.space.agent.alpha.low=0"],
+            "study.space.agent.alpha.low=0 is not allowed; allowed: low > 0 on a log scale",
+        ),
+        (
+            ["study.space.agent.alpha.high=1.5"],
+            "study.space.agent.alpha.high=1.5 is not allowed; agent.alpha allowed: 0 < alpha <= 1",
+        ),
+        (
+            ["study.space.agent.epsilon.low=0.9", "study.space.agent.epsilon.high=0.2"],
+            "study.space.agent.epsilon=[0.9,0.2] is not allowed; allowed: low < high",
+        ),
         (["+study.space.agent.alphaa={kind:float,low:0.1,high:0.2}"], "study.space.agent.alphaa="),
-        (["+study.space.agent.alphaa={kind:float,low:0.1,high:0.2}"], "unknown config key; allowed keys in 'agent': name, alpha"),
+        (
+            ["+study.space.agent.alphaa={kind:float,low:0.1,high:0.2}"],
+            "unknown config key; allowed keys in 'agent': name, alpha",
+        ),
         (["+study.space.run.seed={kind:int,low:0,high:3}"], "not tunable: a trial's seeds are study.seeds"),
-        (["study.space.discretizer.bins.kind=integer"], "study.space.discretizer.bins.kind=integer is not allowed; allowed: float, int, categorical"),
-        (["study.sampler.name=anneal"], "study.sampler.name=anneal is not allowed; allowed: tpe, random, grid, qmc, gp, cmaes"),
+        (
+            ["study.space.discretizer.bins.kind=integer"],
+            "study.space.discretizer.bins.kind=integer is not allowed; allowed: float, int, categorical",
+        ),
+        (
+            ["study.sampler.name=anneal"],
+            "study.sampler.name=anneal is not allowed; allowed: tpe, random, grid, qmc, gp, cmaes",
+        ),
         (["study.pruner.name=foo"], "study.pruner.name=foo is not allowed; allowed: median"),
-        (["+study.pruner.options.median.bogus=1"], "study.pruner.options.median.bogus=1 is not allowed; unknown option of MedianPruner"),
+        (
+            ["+study.pruner.options.median.bogus=1"],
+            "study.pruner.options.median.bogus=1 is not allowed; unknown option of MedianPruner",
+        ),
         (["study.n_trials=0"], "study.n_trials=0 is not allowed"),
         (["study=paper_grid", "study.n_trials=30"], "the grid has 24 points; allowed: 1 ... 24"),
         (["study.workers=0"], "study.workers=0 is not allowed"),
-        (["study.storage=redis://localhost"], "study.storage=redis://localhost is not allowed; allowed backends: sqlite, postgresql, mysql"),
+        (
+            ["study.storage=redis://localhost"],
+            "study.storage=redis://localhost is not allowed; allowed backends: sqlite, postgresql, mysql",
+        ),
         (["+study.foo=1"], "study.foo=1 is not allowed; unknown key; allowed keys in 'study'"),
         (["modality=fm0,fm1"], "modality=fm0,fm1 is not allowed; a study command runs one study"),
         (["agent.alpha=2"], "agent.alpha=2 is not allowed; allowed: 0 < alpha <= 1"),
@@ -167,8 +204,12 @@ def test_one_worker_is_deterministic(tmp_path):
 def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     # epsilon_min > epsilon is refused by the run config: a real error inside some trials.
     args = study_args(
-        tmp_path, "study.n_trials=6", "study.sampler.name=random", "study.space.agent.epsilon.high=0.5",
-        "+study.space.agent.epsilon_min={kind:float,low:0.2,high:0.9}", tracking=False,
+        tmp_path,
+        "study.n_trials=6",
+        "study.sampler.name=random",
+        "study.space.agent.epsilon.high=0.5",
+        "+study.space.agent.epsilon_min={kind:float,low:0.2,high:0.9}",
+        tracking=False,
     )
     assert main(args) == 0
     ts = load(f"sqlite:///{tmp_path / 'optuna.db'}").trials
@@ -180,9 +221,14 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
 def test_the_pruner_stops_poor_trials_after_their_first_seeds(tmp_path):
     # A space whose values really differ in score: run.max_episodes sets the unsolved value.
     args = study_args(
-        tmp_path, "study.n_trials=8", "study.seeds=3", "study.sampler.name=random",
-        "study.pruner.options.median.n_startup_trials=2", "~study.space",
-        "+study.space={run:{max_episodes:{kind:categorical,choices:[5,6,25]}}}", tracking=False,
+        tmp_path,
+        "study.n_trials=8",
+        "study.seeds=3",
+        "study.sampler.name=random",
+        "study.pruner.options.median.n_startup_trials=2",
+        "~study.space",
+        "+study.space={run:{max_episodes:{kind:categorical,choices:[5,6,25]}}}",
+        tracking=False,
     )
     assert main(args) == 0
     ts = load(f"sqlite:///{tmp_path / 'optuna.db'}").trials

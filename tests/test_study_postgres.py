@@ -38,7 +38,10 @@ def postgres_url():
     pytest.importorskip("psycopg2", reason="psycopg2 (the PostgreSQL driver, a dependency of mcq) is not installed")
     bindir = _pg_bin()
     if bindir is None:
-        pytest.skip("no PostgreSQL server binaries (pg_ctl, initdb): install them with apt-get install postgresql, as .ci/run does")
+        pytest.skip(
+            "no PostgreSQL server binaries (pg_ctl, initdb): "
+            "install them with apt-get install postgresql, as .ci/run does"
+        )
     as_user: list[str] = []
     root = tempfile.mkdtemp(prefix="mcq-pg-")
     if os.geteuid() == 0:
@@ -59,8 +62,19 @@ def postgres_url():
         return subprocess.run([*as_user, *cmd], capture_output=True, text=True, check=check, timeout=120)
 
     pg(f"{bindir}/initdb", "-D", data, "-U", "mcq", "--auth=trust", "-E", "UTF8", "--no-sync")
-    pg(f"{bindir}/pg_ctl", "-D", data, "-l", os.path.join(root, "server.log"), "-w", "-t", "60",
-       "-o", f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off", "start")
+    pg(
+        f"{bindir}/pg_ctl",
+        "-D",
+        data,
+        "-l",
+        os.path.join(root, "server.log"),
+        "-w",
+        "-t",
+        "60",
+        "-o",
+        f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off",
+        "start",
+    )
     try:
         import psycopg2
 
@@ -76,16 +90,19 @@ def postgres_url():
 
 def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
     # The grid study: the two commands must also split the grid, never run a point twice.
-    args = study_args(tmp_path, "study=paper_grid", "engine=gym", "run.max_episodes=30", "study.n_trials=8",
-                      storage=postgres_url)
+    args = study_args(
+        tmp_path, "study=paper_grid", "engine=gym", "run.max_episodes=30", "study.n_trials=8", storage=postgres_url
+    )
     cmd = [sys.executable, "-m", "mcq.study", *args]
     from mlflow.tracking import MlflowClient
 
     # One MLflow store for both, created first: two machines would share a tracking server,
     # not race to create one SQLite file.
     MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").search_experiments()
-    procs = [subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env())
-             for _ in range(2)]
+    procs = [
+        subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env())
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=180)[0] for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     ts = trials(postgres_url, "paper_grid-fm0")
@@ -94,5 +111,7 @@ def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
     assert sorted(t.number for t in ts) == list(range(8))
     assert len({t.user_attrs["worker"] for t in ts}) == 2  # both "machines" took trials
     parents, kids = children(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    assert len(parents) == 1 and parents[0].data.tags["optuna.storage"].startswith("postgresql+psycopg2://mcq@127.0.0.1")
+    assert len(parents) == 1 and parents[0].data.tags["optuna.storage"].startswith(
+        "postgresql+psycopg2://mcq@127.0.0.1"
+    )
     assert sorted(int(r.data.tags["optuna.trial"]) for r in kids) == list(range(8))

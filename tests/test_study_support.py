@@ -29,7 +29,12 @@ def env() -> dict:
 
 def run_command(tmp_path, args, timeout=150) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "mcq.study", *args], cwd=tmp_path, capture_output=True, text=True, env=env(), timeout=timeout
+        [sys.executable, "-m", "mcq.study", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env(),
+        timeout=timeout,
     )
 
 
@@ -37,8 +42,12 @@ def start_command(tmp_path, args, log_name="run.log") -> subprocess.Popen:
     """The command in its own session, so that a signal can reach it and its workers as a terminal's would."""
     log = open(tmp_path / log_name, "w")
     return subprocess.Popen(
-        [sys.executable, "-m", "mcq.study", *args], cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT,
-        env=env(), start_new_session=True,
+        [sys.executable, "-m", "mcq.study", *args],
+        cwd=tmp_path,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=env(),
+        start_new_session=True,
     )
 
 
@@ -98,6 +107,15 @@ def states(ts) -> dict:
 
 
 __all__ = [
-    "TINY", "study_args", "run_command", "start_command", "signal_group", "load", "trials", "wait_for",
-    "children", "states", "signal",
+    "TINY",
+    "study_args",
+    "run_command",
+    "start_command",
+    "signal_group",
+    "load",
+    "trials",
+    "wait_for",
+    "children",
+    "states",
+    "signal",
 ]

@@ -6,7 +6,17 @@ enough to be caught mid-trial by a signal, short enough to keep the suite fast.
 
 from __future__ import annotations
 
-from test_study_support import children, run_command, signal, signal_group, start_command, states, study_args, trials, wait_for
+from test_study_support import (
+    children,
+    run_command,
+    signal,
+    signal_group,
+    start_command,
+    states,
+    study_args,
+    trials,
+    wait_for,
+)
 
 SLOW = ["engine=gym", "run.max_episodes=40", "study.heartbeat_seconds=1", "study.grace_seconds=2"]
 
@@ -34,6 +44,7 @@ def test_two_workers_through_ctrl_c_and_a_killed_command_lose_no_trial_and_reach
     # Ctrl-C (SIGINT to the command and its workers, as a terminal sends it).
     proc = start_command(tmp_path, args, "first.log")
     try:
+
         def two_workers_busy():
             ts = trials(url)
             workers = {t.user_attrs.get("worker") for t in ts} - {None}
@@ -56,7 +67,9 @@ def test_two_workers_through_ctrl_c_and_a_killed_command_lose_no_trial_and_reach
     try:
         wait_for(
             lambda: states(trials(url)).get("COMPLETE", 0) > len(done_before) and states(trials(url)).get("RUNNING"),
-            120, "a new complete trial and a running one", proc,
+            120,
+            "a new complete trial and a running one",
+            proc,
         )
     finally:
         signal_group(proc, signal.SIGKILL)

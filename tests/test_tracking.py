@@ -19,8 +19,13 @@ def _run(compose, uri, *overrides):
 
 def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, tmp_path):
     result, summary, run_id = _run(
-        compose, mlflow_uri, "run.max_episodes=60", "run.stats_every=20", "run.record_every=10",
-        "run.snapshot_episodes=[20,40]", "+tracking.tags.experiment=smoke",
+        compose,
+        mlflow_uri,
+        "run.max_episodes=60",
+        "run.stats_every=20",
+        "run.record_every=10",
+        "run.snapshot_episodes=[20,40]",
+        "+tracking.tags.experiment=smoke",
     )
     client = MlflowClient(mlflow_uri)
     run = client.get_run(run_id)
@@ -32,8 +37,19 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
     t = run.data.tags
     assert t["modality"] == "fm0" and t["engine"] == "gym" and t["mcq.version"] and t["experiment"] == "smoke"
     m = run.data.metrics
-    for key in ("solved", "max_win_streak", "mean_reward_before_solve", "reward_min", "reward_mean", "reward_max",
-                "steps_total", "wall_seconds", "steps_per_second", "states_visited", "q_table_bytes"):
+    for key in (
+        "solved",
+        "max_win_streak",
+        "mean_reward_before_solve",
+        "reward_min",
+        "reward_mean",
+        "reward_max",
+        "steps_total",
+        "wall_seconds",
+        "steps_per_second",
+        "states_visited",
+        "q_table_bytes",
+    ):
         assert key in m, key
     assert m["steps_total"] == result.steps_total and m["states_visited"] == result.states_visited
     assert m["reward_mean"] == pytest.approx(result.rewards.mean())
@@ -62,8 +78,9 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
 
 
 def test_fm3_run_projects_its_table_onto_x_v(compose, mlflow_uri):
-    _, _, run_id = _run(compose, mlflow_uri, "modality=fm3", "discretizer.bins=25", "run.max_episodes=8",
-                        "run.snapshot_episodes=[4]")
+    _, _, run_id = _run(
+        compose, mlflow_uri, "modality=fm3", "discretizer.bins=25", "run.max_episodes=8", "run.snapshot_episodes=[4]"
+    )
     run = MlflowClient(mlflow_uri).get_run(run_id)
     assert run.info.status == "FINISHED" and run.data.tags["modality"] == "fm3"
     assert run.data.metrics["q_table_bytes"] < 2**26
@@ -82,8 +99,9 @@ def test_a_run_that_raises_is_never_left_running(compose, mlflow_uri, exc, statu
 
 
 def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
-    result, _, run_id = _run(compose, mlflow_uri, "run.max_episodes=23", "tracking.figures=false",
-                             "tracking.series_every=5")
+    result, _, run_id = _run(
+        compose, mlflow_uri, "run.max_episodes=23", "tracking.figures=false", "tracking.series_every=5"
+    )
     client = MlflowClient(mlflow_uri)
     names = {a.path for a in client.list_artifacts(run_id)}
     assert "figures" not in names and "episodes.npz" in names

@@ -45,8 +45,11 @@ def parse_args(argv: list[str]):
         args[key] = value
     if ("experiment" in args) == ("study" in args):
         given = args.get("experiment", "(missing)")
-        raise ReportError("experiment", given, "allowed: exactly one of experiment=<tag of logged runs, e.g. exp3> "
-                          "or study=<Optuna study name>")
+        raise ReportError(
+            "experiment",
+            given,
+            "allowed: exactly one of experiment=<tag of logged runs, e.g. exp3> or study=<Optuna study name>",
+        )
     if "seed" in args:
         try:
             args["seed"] = int(args["seed"])
@@ -76,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             if "study" in args:
                 report = build_study_report(store, args["study"], Path(args["out"]), tuned=tuned, log=echo)
             else:
-                report = build_report(store, args["experiment"], Path(args["out"]), seed=args.get("seed"), tuned=tuned, log=echo)
+                report = build_report(
+                    store, args["experiment"], Path(args["out"]), seed=args.get("seed"), tuned=tuned, log=echo
+                )
     except ReportError as exc:
         print(f"mcq.report: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -84,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
     if args["log"]:
         rid = log_report(args["tracking.uri"], args["tracking.experiment"], report, Path(args["out"]))
-        print(f"mcq.report: logged as MLflow run {rid} in experiment '{args['tracking.experiment']}' at {args['tracking.uri']}")
+        print(
+            f"mcq.report: logged as MLflow run {rid} in experiment '{args['tracking.experiment']}' "
+            f"at {args['tracking.uri']}"
+        )
     return 0
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import mcq
@@ -98,8 +98,15 @@ def _comparisons(panels: dict[str, list[Configuration]], key: str) -> list[dict]
     rows = []
     for panel, configs in panels.items():
         pairs = [(a, b) for i, a in enumerate(configs) for b in configs[i + 1 :]]
-        tests = [compare(a.column("episodes_to_solve"), b.column("episodes_to_solve"), "two-sided",
-                         (str(a.config[key]), str(b.config[key]))) for a, b in pairs]
+        tests = [
+            compare(
+                a.column("episodes_to_solve"),
+                b.column("episodes_to_solve"),
+                "two-sided",
+                (str(a.config[key]), str(b.config[key])),
+            )
+            for a, b in pairs
+        ]
         adjusted = holm([t.p_value for t in tests]) if tests else []
         for t, p_adj in zip(tests, adjusted):
             rows.append({"panel": panel, **asdict(t), "p_holm": float(p_adj)})
@@ -173,7 +180,8 @@ def build_report(
     if not runs:
         known = store.tag_values("experiment")
         raise ReportError(
-            "experiment", experiment,
+            "experiment",
+            experiment,
             f"no finished runs tagged experiment={experiment} in {store.uri}; allowed: "
             + (", ".join(known) if known else "none yet (run e.g. python -m mcq -m +experiment=exp3)"),
         )
@@ -193,10 +201,21 @@ def build_report(
     result = store.result(chosen)
     c0 = next(c for c in configs if chosen in c.runs)
     what = f"{c0.label}, seed {chosen.seed}" if c0.values else f"seed {chosen.seed}"
-    figs.append(Figure(_save(q_table_figure(result), out, "fig2_q_table.png"), "Fig. 2: Q-table evolution",
-                       f"One chosen run ({what}): each action's Q-value and the greedy action over x-v at the snapshot episodes and at the end."))
-    figs.append(Figure(_save(trajectory_figure(result), out, "fig3_trajectories.png"), "Fig. 3: trajectories of one run",
-                       f"The recorded episodes of the same run ({what}) in thirds of the run."))
+    figs.append(
+        Figure(
+            _save(q_table_figure(result), out, "fig2_q_table.png"),
+            "Fig. 2: Q-table evolution",
+            f"One chosen run ({what}): each action's Q-value and the greedy action over x-v "
+            "at the snapshot episodes and at the end.",
+        )
+    )
+    figs.append(
+        Figure(
+            _save(trajectory_figure(result), out, "fig3_trajectories.png"),
+            "Fig. 3: trajectories of one run",
+            f"The recorded episodes of the same run ({what}) in thirds of the run.",
+        )
+    )
 
     modality_sweep = "modality" in varying
     decay_sweep = varying == ["decay"]
@@ -209,23 +228,74 @@ def build_report(
 
     if grid:
         params = [k for k in GRID_PARAMS if k in varying]
-        figs.append(Figure(_save(rf.grid_figure(configs, params, f"{experiment}: the learning-parameter grid (FM0)"), out, "fig4_grid.png"),
-                           "Fig. 4: the grid, per parameter value",
-                           "Each parameter's values pooled over the other parameters and the seeds: episodes to solve (top) and each run's min, mean and max reward (bottom)."))
+        figs.append(
+            Figure(
+                _save(
+                    rf.grid_figure(configs, params, f"{experiment}: the learning-parameter grid (FM0)"),
+                    out,
+                    "fig4_grid.png",
+                ),
+                "Fig. 4: the grid, per parameter value",
+                "Each parameter's values pooled over the other parameters and the seeds: episodes to solve (top) "
+                "and each run's min, mean and max reward (bottom).",
+            )
+        )
     if decay_sweep:
-        figs.append(Figure(_save(rf.epsilon_figure(configs, f"{experiment}: epsilon per episode per decay"), out, "fig5_epsilon.png"),
-                           "Fig. 5: epsilon per episode", "epsilon_n = epsilon_0 * decay^(n-1); identical for every seed."))
-        figs.append(Figure(_save(rf.reward_figure(panels, "decay", f"{experiment}: mean reward per episode per decay"), out, "fig6_reward.png"),
-                           "Fig. 6: mean reward per episode per decay",
-                           "Mean over the seeds still training; the dots mark the episode at which each seed solved (ten wins in a row)."))
-        figs.append(Figure(_save(rf.solve_figure(panels, "decay", f"{experiment}: episodes to solve against decay"), out, "fig7_solve.png"),
-                           "Fig. 7: episodes to solve against decay", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+        figs.append(
+            Figure(
+                _save(
+                    rf.epsilon_figure(configs, f"{experiment}: epsilon per episode per decay"), out, "fig5_epsilon.png"
+                ),
+                "Fig. 5: epsilon per episode",
+                "epsilon_n = epsilon_0 * decay^(n-1); identical for every seed.",
+            )
+        )
+        figs.append(
+            Figure(
+                _save(
+                    rf.reward_figure(panels, "decay", f"{experiment}: mean reward per episode per decay"),
+                    out,
+                    "fig6_reward.png",
+                ),
+                "Fig. 6: mean reward per episode per decay",
+                "Mean over the seeds still training; the dots mark the episode at which each seed solved "
+                "(ten wins in a row).",
+            )
+        )
+        figs.append(
+            Figure(
+                _save(
+                    rf.solve_figure(panels, "decay", f"{experiment}: episodes to solve against decay"),
+                    out,
+                    "fig7_solve.png",
+                ),
+                "Fig. 7: episodes to solve against decay",
+                "Every seed's episodes to solve; unsolved seeds are the crosses at the top.",
+            )
+        )
     if modality_sweep:
-        figs.append(Figure(_save(rf.reward_figure(panels, "modality", f"{experiment}: mean reward per episode per modality"), out, "fig8_reward.png"),
-                           "Fig. 8: mean reward per episode per modality",
-                           "Mean over the seeds still training; the dots mark the episode at which each seed solved."))
-        figs.append(Figure(_save(rf.solve_figure(panels, "modality", f"{experiment}: episodes to solve against modality"), out, "fig9_solve.png"),
-                           "Fig. 9: episodes to solve against modality", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+        figs.append(
+            Figure(
+                _save(
+                    rf.reward_figure(panels, "modality", f"{experiment}: mean reward per episode per modality"),
+                    out,
+                    "fig8_reward.png",
+                ),
+                "Fig. 8: mean reward per episode per modality",
+                "Mean over the seeds still training; the dots mark the episode at which each seed solved.",
+            )
+        )
+        figs.append(
+            Figure(
+                _save(
+                    rf.solve_figure(panels, "modality", f"{experiment}: episodes to solve against modality"),
+                    out,
+                    "fig9_solve.png",
+                ),
+                "Fig. 9: episodes to solve against modality",
+                "Every seed's episodes to solve; unsolved seeds are the crosses at the top.",
+            )
+        )
         comparisons = _comparisons(panels, "modality")
         rollouts, greedy_wins = _rollouts(store, configs, by, log)
         levels = sorted({str(c.config["bins"]) for c in configs}, key=lambda b: (len(b), b))
@@ -233,27 +303,60 @@ def build_report(
         every = _similarities(rollouts, levels, modalities, rules)
         similarity_by_bins = _similarities(rollouts, levels, modalities, rules, only=PAPER_FIG10)
         for b in levels:
-            for scope, (sim, left) in (("all modalities", every[b]), ("paper's Fig. 10 (FM0-FM3)", similarity_by_bins[b])):
+            for scope, (sim, left) in (
+                ("all modalities", every[b]),
+                ("paper's Fig. 10 (FM0-FM3)", similarity_by_bins[b]),
+            ):
                 row = {"bins": b, "scope": scope, "left_out": list(left), "groups": []}
                 if sim is not None:
                     row.update(_sim_dict(sim))
                     row["greedy_wins"] = {m: greedy_wins[(b, m)] for m in sim.groups}
                 sim_rows.append(row)
-        figs.append(Figure(_save(rf.trajectories_figure(rollouts, levels, modalities, f"{experiment}: greedy trajectories of the solved agents"), out,
-                                 "fig10_trajectories.png"), "Fig. 10: trajectories per modality",
-                           f"Each solved seed's final table played greedily from the same {len(EVAL_STARTS)} start positions: one line per seed "
-                           "(its episode from the first start; black start, red end), grey: visitation density of all of them."))
+        figs.append(
+            Figure(
+                _save(
+                    rf.trajectories_figure(
+                        rollouts, levels, modalities, f"{experiment}: greedy trajectories of the solved agents"
+                    ),
+                    out,
+                    "fig10_trajectories.png",
+                ),
+                "Fig. 10: trajectories per modality",
+                f"Each solved seed's final table played greedily from the same {len(EVAL_STARTS)} start positions: "
+                "one line per seed "
+                "(its episode from the first start; black start, red end), grey: visitation density of all of them.",
+            )
+        )
         sims = {b: s for b, (s, _) in every.items() if s is not None}
         if sims:
-            figs.append(Figure(_save(rf.similarity_figure(sims, f"{experiment}: how alike the learned trajectories are"), out, "trajectory_similarity.png"),
-                               "Trajectory similarity", "Mean Jensen-Shannon distance of x-v visitation between agents of two modalities "
-                               "(off the diagonal) and between seeds of one modality (diagonal: the yardstick)."))
+            figs.append(
+                Figure(
+                    _save(
+                        rf.similarity_figure(sims, f"{experiment}: how alike the learned trajectories are"),
+                        out,
+                        "trajectory_similarity.png",
+                    ),
+                    "Trajectory similarity",
+                    "Mean Jensen-Shannon distance of x-v visitation between agents of two modalities "
+                    "(off the diagonal) and between seeds of one modality (diagonal: the yardstick).",
+                )
+            )
     if not (grid or decay_sweep or modality_sweep):
         key = varying[0] if varying else "modality"
-        figs.append(Figure(_save(rf.reward_figure(panels, key, f"{experiment}: mean reward per episode"), out, "reward.png"),
-                           "Mean reward per episode", "Mean over the seeds still training; dots where each seed solved."))
-        figs.append(Figure(_save(rf.solve_figure(panels, key, f"{experiment}: episodes to solve"), out, "solve.png"),
-                           "Episodes to solve", "Every seed's episodes to solve; unsolved seeds are the crosses at the top."))
+        figs.append(
+            Figure(
+                _save(rf.reward_figure(panels, key, f"{experiment}: mean reward per episode"), out, "reward.png"),
+                "Mean reward per episode",
+                "Mean over the seeds still training; dots where each seed solved.",
+            )
+        )
+        figs.append(
+            Figure(
+                _save(rf.solve_figure(panels, key, f"{experiment}: episodes to solve"), out, "solve.png"),
+                "Episodes to solve",
+                "Every seed's episodes to solve; unsolved seeds are the crosses at the top.",
+            )
+        )
     if decay_sweep or (not grid and not modality_sweep and len(configs) <= 8):
         comparisons = _comparisons(panels, varying[0] if varying else "modality")
 
@@ -271,7 +374,7 @@ def build_report(
         tuned=tuned or {"rows": [], "note": "not computed"},
         figures=figs,
         notes=notes,
-        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         commits=sorted({r.tags.get("git_commit", "?")[:10] for r in records}),
         rules=rules,
     )
@@ -300,4 +403,3 @@ def summary_counts(report: Report) -> dict[str, int]:
     for c in report.claims:
         out[c.verdict] = out.get(c.verdict, 0) + 1
     return out
-

@@ -37,7 +37,18 @@ from mcq.report.records import Configuration
 from mcq.statistics import compare, holm, trend
 from mcq.trajectory_similarity import Similarity
 
-__all__ = ["HOLDS", "FAILS", "INCONCLUSIVE", "Rules", "Claim", "best_of", "monotone", "cannot_solve", "trajectories_alike", "paper_claims"]
+__all__ = [
+    "HOLDS",
+    "FAILS",
+    "INCONCLUSIVE",
+    "Rules",
+    "Claim",
+    "best_of",
+    "monotone",
+    "cannot_solve",
+    "trajectories_alike",
+    "paper_claims",
+]
 
 HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
 
@@ -90,7 +101,8 @@ def best_of(groups: Mapping[str, np.ndarray], best: str, rules: Rules) -> tuple[
     sooner = holm([compare(a, groups[g], "less").p_value for g in others])
     later = holm([compare(groups[g], a, "less").p_value for g in others])
     parts = [f"{best} median {_med(a)}"] + [
-        f"{g} {_med(groups[g])} (p={_p(sooner[i])}{', ' + g + ' sooner p=' + _p(later[i]) if later[i] < rules.alpha else ''})"
+        f"{g} {_med(groups[g])} (p={_p(sooner[i])}"
+        f"{', ' + g + ' sooner p=' + _p(later[i]) if later[i] < rules.alpha else ''})"
         for i, g in enumerate(others)
     ]
     measured = "; ".join(parts)
@@ -101,7 +113,9 @@ def best_of(groups: Mapping[str, np.ndarray], best: str, rules: Rules) -> tuple[
     return INCONCLUSIVE, measured
 
 
-def monotone(x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rules, counts: Sequence[int]) -> tuple[str, str]:
+def monotone(
+    x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rules, counts: Sequence[int]
+) -> tuple[str, str]:
     """Verdict of 'larger ``name`` needs more (direction +1) or fewer (-1) episodes'."""
     if min(counts, default=0) < rules.min_seeds:
         return INCONCLUSIVE, f"fewer than {rules.min_seeds} runs for some {name}"
@@ -118,7 +132,9 @@ def monotone(x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rul
     return INCONCLUSIVE, measured
 
 
-def cannot_solve(episodes: np.ndarray, max_episodes: int, rules: Rules, best_streaks: np.ndarray | None = None) -> tuple[str, str]:
+def cannot_solve(
+    episodes: np.ndarray, max_episodes: int, rules: Rules, best_streaks: np.ndarray | None = None
+) -> tuple[str, str]:
     """Verdict of 'this configuration cannot solve within the horizon'.
 
     The best streaks do not enter the verdict; they are reported because the paper backed
@@ -205,29 +221,77 @@ def paper_claims(
     out: list[Claim] = []
     if experiment == "exp1":
         for key, direction, statement, paper in (
-            ("bins", +1, "Smaller bins are better (fewer episodes to solve)", "bins 10 best; 'dimensionality increases as the square of the bin size'"),
+            (
+                "bins",
+                +1,
+                "Smaller bins are better (fewer episodes to solve)",
+                "bins 10 best; 'dimensionality increases as the square of the bin size'",
+            ),
             ("alpha", -1, "A larger learning rate alpha is better", "alpha 0.2 best (Fig. 4)"),
             ("gamma", -1, "A larger discount gamma is better", "gamma 0.95 best (Fig. 4)"),
-            ("decay", -1, "A larger epsilon decay is better (within Experiment 1's range)", "decay 0.35, the largest tried, best (Fig. 4)"),
+            (
+                "decay",
+                -1,
+                "A larger epsilon decay is better (within Experiment 1's range)",
+                "decay 0.35, the largest tried, best (Fig. 4)",
+            ),
         ):
             x, y, counts = _pooled(configs, key)
-            out.append(_claim(f"exp1-{key}", experiment, statement, paper, _TREND.format(a=a), monotone(x, y, direction, key, rules, counts)))
+            out.append(
+                _claim(
+                    f"exp1-{key}",
+                    experiment,
+                    statement,
+                    paper,
+                    _TREND.format(a=a),
+                    monotone(x, y, direction, key, rules, counts),
+                )
+            )
         groups = _by(configs, "decay")
-        out.append(_claim("exp1-decay-0.35", experiment, "Decay 0.35 is best", "fewest episodes at decay 0.35 (Sec. III-B)",
-                          _BEST.format(a=a), best_of(groups, "0.35", rules)))
+        out.append(
+            _claim(
+                "exp1-decay-0.35",
+                experiment,
+                "Decay 0.35 is best",
+                "fewest episodes at decay 0.35 (Sec. III-B)",
+                _BEST.format(a=a),
+                best_of(groups, "0.35", rules),
+            )
+        )
     elif experiment == "exp2":
         x, y, counts = _pooled(configs, "decay")
-        out.append(_claim("exp2-larger-decay", experiment, "A larger epsilon decay needs more episodes to solve",
-                          "larger decays 'tended to require more episodes' (Figs. 6-7)", _TREND.format(a=a),
-                          monotone(x, y, +1, "decay", rules, counts)))
-        out.append(_claim("exp2-decay-0.35", experiment, "Decay 0.35 is best",
-                          "'decay 0.35 does result in the least number of episodes' (Sec. III-C)", _BEST.format(a=a),
-                          best_of(_by(configs, "decay"), "0.35", rules)))
+        out.append(
+            _claim(
+                "exp2-larger-decay",
+                experiment,
+                "A larger epsilon decay needs more episodes to solve",
+                "larger decays 'tended to require more episodes' (Figs. 6-7)",
+                _TREND.format(a=a),
+                monotone(x, y, +1, "decay", rules, counts),
+            )
+        )
+        out.append(
+            _claim(
+                "exp2-decay-0.35",
+                experiment,
+                "Decay 0.35 is best",
+                "'decay 0.35 does result in the least number of episodes' (Sec. III-C)",
+                _BEST.format(a=a),
+                best_of(_by(configs, "decay"), "0.35", rules),
+            )
+        )
     elif experiment == "exp3":
         for b in _bins_levels(configs):
-            out.append(_claim(f"exp3-fm0-fewest-b{b}", experiment, f"FM0 needs the fewest episodes ({b} bins)",
-                              "FM0 'required the smallest number of episodes' (Fig. 9)", _BEST.format(a=a),
-                              best_of(_by(configs, "modality", bins=b), "fm0", rules)))
+            out.append(
+                _claim(
+                    f"exp3-fm0-fewest-b{b}",
+                    experiment,
+                    f"FM0 needs the fewest episodes ({b} bins)",
+                    "FM0 'required the smallest number of episodes' (Fig. 9)",
+                    _BEST.format(a=a),
+                    best_of(_by(configs, "modality", bins=b), "fm0", rules),
+                )
+            )
         for m, paper in (
             ("fm4", "FM4 'failed to solve ten consecutive runs in the first 10,000 episodes', best streak 7"),
             ("fm4_paper", "the same result, measured on the paper code's FM4 (velocity squeezed into x's bounds)"),
@@ -239,16 +303,39 @@ def paper_claims(
                 e = np.concatenate([c.column("episodes_to_solve") for c in cs])
                 streaks = np.concatenate([c.column("max_win_streak") for c in cs])
                 max_ep = min(int(c.config["max_episodes"]) for c in cs)
-                out.append(_claim(f"exp3-{m}-cannot-b{b}", experiment, f"{m} cannot solve ten in a row within 10,000 episodes ({b} bins)",
-                                  paper, _CANNOT.format(h=rules.horizon), cannot_solve(e, max_ep, rules, streaks)))
+                out.append(
+                    _claim(
+                        f"exp3-{m}-cannot-b{b}",
+                        experiment,
+                        f"{m} cannot solve ten in a row within 10,000 episodes ({b} bins)",
+                        paper,
+                        _CANNOT.format(h=rules.horizon),
+                        cannot_solve(e, max_ep, rules, streaks),
+                    )
+                )
         for b in _bins_levels(configs):
             sim, excluded = (similarity or {}).get(b, (None, ()))
-            out.append(_claim(f"exp3-trajectories-b{b}", experiment, f"Trajectories do not depend on the modality ({b} bins)",
-                              "'little to no influence on the state-space trajectory' (FM0-FM3, Fig. 10)", _TRAJ.format(m=rules.margin, a=a),
-                              trajectories_alike(sim, excluded, rules)))
+            out.append(
+                _claim(
+                    f"exp3-trajectories-b{b}",
+                    experiment,
+                    f"Trajectories do not depend on the modality ({b} bins)",
+                    "'little to no influence on the state-space trajectory' (FM0-FM3, Fig. 10)",
+                    _TRAJ.format(m=rules.margin, a=a),
+                    trajectories_alike(sim, excluded, rules),
+                )
+            )
         levels = _bins_levels(configs)
         if len(levels) > 1:
             x, y, counts = _pooled(configs, "bins", modality="fm0")
-            out.append(_claim("exp3-bins", experiment, "Smaller bins are better (FM0)", "bins 10 best (Sec. III-B)",
-                              _TREND.format(a=a), monotone(x, y, +1, "bins", rules, counts)))
+            out.append(
+                _claim(
+                    "exp3-bins",
+                    experiment,
+                    "Smaller bins are better (FM0)",
+                    "bins 10 best (Sec. III-B)",
+                    _TREND.format(a=a),
+                    monotone(x, y, +1, "bins", rules, counts),
+                )
+            )
     return out

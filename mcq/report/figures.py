@@ -19,8 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mcq.channels import MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
-from mcq.figures import GOAL_POSITION  # noqa: E402
+from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
 from mcq.report.records import Configuration  # noqa: E402
 from mcq.result import Trajectories  # noqa: E402
 from mcq.trajectory_similarity import GRID, Similarity  # noqa: E402
@@ -41,7 +40,9 @@ def _color(i: int):
     return _COLORS[i % len(_COLORS)]
 
 
-def _mean_reward(config: Configuration, smooth: int, min_seeds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _mean_reward(
+    config: Configuration, smooth: int, min_seeds: int = 3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per episode: mean, 25% and 75% over the seeds still training, each seed smoothed first.
 
     The curve ends where fewer than ``min_seeds`` seeds (or all, if fewer) are still
@@ -65,7 +66,9 @@ def _mean_reward(config: Configuration, smooth: int, min_seeds: int = 3) -> tupl
             return np.arange(1, n + 1), np.nanmean(m, 0), np.nanpercentile(m, 25, 0), np.nanpercentile(m, 75, 0)
 
 
-def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str, title: str, smooth: int = 25) -> plt.Figure:
+def reward_figure(
+    panels: Mapping[str, Sequence[Configuration]], label_key: str, title: str, smooth: int = 25
+) -> plt.Figure:
     """Figs. 6 and 8: mean reward per episode per configuration, a marker where each seed solved.
 
     A run stops when it solves, so each curve is over the seeds still training at that
@@ -77,7 +80,13 @@ def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str,
         for i, c in enumerate(configs):
             eps, mean, lo, hi = _mean_reward(c, smooth)
             col = _color(i)
-            ax.plot(eps, mean, color=col, lw=1.2, label=f"{label_key}={c.config[label_key]} ({sum(r.solved for r in c.runs)}/{len(c.runs)} solved)")
+            ax.plot(
+                eps,
+                mean,
+                color=col,
+                lw=1.2,
+                label=f"{label_key}={c.config[label_key]} ({sum(r.solved for r in c.runs)}/{len(c.runs)} solved)",
+            )
             ax.fill_between(eps, lo, hi, color=col, alpha=0.15, lw=0)
             top = max(top, float(np.nanmax(hi)) if np.isfinite(hi).any() else top)
             solved = [r for r in c.runs if r.solved]
@@ -88,8 +97,12 @@ def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str,
         ax.set_xlabel("episode (log scale)")
         ax.set_ylabel(f"reward per episode (mean over seeds, {smooth}-episode rolling mean)")
         ax.set_title(panel, fontsize=10)
-        ax.legend(loc="upper left", fontsize=8, title_fontsize=8,
-                  title="band: 25-75% of seeds; dot: a seed solved;\ncurves end when fewer than 3 seeds still train")
+        ax.legend(
+            loc="upper left",
+            fontsize=8,
+            title_fontsize=8,
+            title="band: 25-75% of seeds; dot: a seed solved;\ncurves end when fewer than 3 seeds still train",
+        )
     for ax in axes[0]:
         floor = -float(configs[0].runs[0].settings.env.max_episode_steps)
         ax.set_ylim(floor - 2, max(top, floor + 10) + 0.35 * (max(top, floor + 10) - floor))
@@ -100,7 +113,9 @@ def reward_figure(panels: Mapping[str, Sequence[Configuration]], label_key: str,
 def solve_figure(panels: Mapping[str, Sequence[Configuration]], x_key: str, title: str) -> plt.Figure:
     """Figs. 7 and 9: episodes to solve of every seed, per configuration, with median and IQR."""
     width = max(6.0, 1.1 * max(len(c) for c in panels.values()) + 2)
-    fig, axes = plt.subplots(1, len(panels), figsize=(width * len(panels) ** 0.8, 4.8), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(width * len(panels) ** 0.8, 4.8), squeeze=False, layout="constrained"
+    )
     rng = np.random.default_rng(0)
     for ax, (panel, configs) in zip(axes[0], panels.items()):
         top = max(int(c.config["max_episodes"]) for c in configs)
@@ -166,7 +181,9 @@ def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: 
         ax = axes[0, j]
         data = [np.array([r.episodes_to_solve for r in pooled[v]]) for v in values]
         solved = [d[np.isfinite(d)] for d in data]
-        ax.boxplot([s if s.size else [np.nan] for s in solved], positions=range(len(values)), widths=0.5, showfliers=True)
+        ax.boxplot(
+            [s if s.size else [np.nan] for s in solved], positions=range(len(values)), widths=0.5, showfliers=True
+        )
         for k, d in enumerate(data):
             ax.text(k, top * 1.3, f"{np.isfinite(d).sum()}/{d.size} solved", ha="center", fontsize=8)
         if not any(s.size for s in solved):
@@ -183,7 +200,14 @@ def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: 
             med = [np.median([r.summary[name] for r in pooled[v]]) for v in values]
             q = [np.quantile([r.summary[name] for r in pooled[v]], [0.25, 0.75]) for v in values]
             err = np.array([[m - a, b - m] for m, (a, b) in zip(med, q)]).T
-            ax.errorbar(np.arange(len(values)) + (k - 1) * 0.12, med, yerr=err, fmt=style, capsize=3, label=name.replace("reward_", ""))
+            ax.errorbar(
+                np.arange(len(values)) + (k - 1) * 0.12,
+                med,
+                yerr=err,
+                fmt=style,
+                capsize=3,
+                label=name.replace("reward_", ""),
+            )
         ax.set_xticks(range(len(values)))
         ax.set_xticklabels([f"{float(v):g}" for v in values])
         ax.set_xlabel(p)
@@ -195,15 +219,24 @@ def grid_figure(configs: Sequence[Configuration], params: Sequence[str], title: 
     return fig
 
 
-def trajectories_figure(panels: Mapping[tuple[str, str], Sequence[Trajectories]], rows: Sequence[str], cols: Sequence[str], title: str) -> plt.Figure:
+def trajectories_figure(
+    panels: Mapping[tuple[str, str], Sequence[Trajectories]], rows: Sequence[str], cols: Sequence[str], title: str
+) -> plt.Figure:
     """Fig. 10: greedy trajectories of every solved seed, per modality (column) and bins (row).
 
     One line per seed (its greedy episode from the first shared start, so that the lines
     stay countable); the grey background is the visitation density of all its greedy
     episodes, on the grid the similarity measure uses.
     """
-    fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.6 * len(cols), 3.3 * len(rows) + 0.6),
-                             squeeze=False, sharex=True, sharey=True, layout="constrained")
+    fig, axes = plt.subplots(
+        len(rows),
+        len(cols),
+        figsize=(3.6 * len(cols), 3.3 * len(rows) + 0.6),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        layout="constrained",
+    )
     extent = (MIN_POSITION, MAX_POSITION, -MAX_SPEED, MAX_SPEED)
     for i, row in enumerate(rows):
         for j, col in enumerate(cols):
@@ -248,8 +281,15 @@ def similarity_figure(sims: Mapping[str, Similarity], title: str) -> plt.Figure:
         for i in range(k):
             for j in range(k):
                 if np.isfinite(m[i, j]):
-                    ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=8,
-                            color="white" if m[i, j] > 0.6 * np.nanmax(m) else "black")
+                    ax.text(
+                        j,
+                        i,
+                        f"{m[i, j]:.2f}",
+                        ha="center",
+                        va="center",
+                        fontsize=8,
+                        color="white" if m[i, j] > 0.6 * np.nanmax(m) else "black",
+                    )
         ax.set_xticks(range(k))
         ax.set_xticklabels([f"{g} (n={n})" for g, n in zip(s.groups, s.n)], rotation=30, fontsize=8)
         ax.set_yticks(range(k))

@@ -61,14 +61,17 @@ def _table(head: list[str], rows: list[list[str]], left: int = 1) -> str:
 
 def _claims(report) -> str:
     rows = [
-        [_e(c.statement), _e(c.paper), _e(c.measured), f"<b>{_e(c.verdict)}</b>", _e(c.rule)]
-        for c in report.claims
+        [_e(c.statement), _e(c.paper), _e(c.measured), f"<b>{_e(c.verdict)}</b>", _e(c.rule)] for c in report.claims
     ]
     if not rows:
         return "<p>The paper drew no conclusion from this experiment; no claims are tested.</p>"
     t = _table(["claim", "paper reported", "mcq measured", "verdict", "rule"], rows, left=5)
     for c in report.claims:  # colour the verdict cells
-        t = t.replace(f"<td class='l'><b>{_e(c.verdict)}</b></td>", f"<td class='l {c.verdict.replace(' ', '-')}'><b>{_e(c.verdict)}</b></td>", 1)
+        t = t.replace(
+            f"<td class='l'><b>{_e(c.verdict)}</b></td>",
+            f"<td class='l {c.verdict.replace(' ', '-')}'><b>{_e(c.verdict)}</b></td>",
+            1,
+        )
     r = report.rules
     return t + (
         f"<p>Rules: significance level {r.alpha}; at least {r.min_seeds} seeds per configuration and "
@@ -80,7 +83,16 @@ def _claims(report) -> str:
 
 def _configurations(report) -> str:
     keys = report.varying
-    head = [*keys] + ["seeds", "solved", "median episodes", "IQR", "mean (solved)", "95% CI of mean", "best streak max / median", "mean reward before solving"]
+    head = [*keys] + [
+        "seeds",
+        "solved",
+        "median episodes",
+        "IQR",
+        "mean (solved)",
+        "95% CI of mean",
+        "best streak max / median",
+        "mean reward before solving",
+    ]
     rows = []
     for t in report.table:
         lo, hi = t["mean_ci"]
@@ -108,11 +120,21 @@ def _comparisons(report) -> str:
     if not report.comparisons:
         return "<p>No pairwise comparisons for this experiment (its claims test the grid directly).</p>"
     rows = [
-        [_e(c["panel"]), _e(c["a"]), _e(c["b"]), f"{c['n_a']} / {c['n_b']}", _n(c["u"], 1), _p(c["p_value"]), _p(c["p_holm"]), f"{c['effect']:+.2f}"]
+        [
+            _e(c["panel"]),
+            _e(c["a"]),
+            _e(c["b"]),
+            f"{c['n_a']} / {c['n_b']}",
+            _n(c["u"], 1),
+            _p(c["p_value"]),
+            _p(c["p_holm"]),
+            f"{c['effect']:+.2f}",
+        ]
         for c in report.comparisons
     ]
     return _table(["panel", "a", "b", "n a / b", "U", "p (two-sided)", "p (Holm)", "Cliff's delta"], rows, left=3) + (
-        "<p>Mann-Whitney U on episodes to solve (unsolved seeds ranked last). Cliff's delta = P(a slower) - P(a sooner): "
+        "<p>Mann-Whitney U on episodes to solve (unsolved seeds ranked last). "
+        "Cliff's delta = P(a slower) - P(a sooner): "
         "negative when a solves in fewer episodes.</p>"
     )
 
@@ -127,14 +149,36 @@ def _similarity(report) -> str:
             continue
         within = ", ".join(f"{g} {d:.3f}" for g, d in s["within"].items())
         wins = s.get("greedy_wins", {})
-        rows.append([
-            _e(s["bins"]), _e(s["scope"]),
-            _e(", ".join(f"{g} ({n}, {wins.get(g, float('nan')):.0%} at goal)" for g, n in zip(s["groups"], s["n"]))),
-            _e(within), f"{s['pooled_within']:.3f}", f"{s['pooled_between']:.3f}", f"{s['excess']:+.0%} (p={_p(s['p_value'])})",
-            _e(", ".join(s["left_out"]) or "-"),
-        ])
-    return _table(["bins", "scope", "modalities (solved agents, greedy episodes reaching the goal)", "between seeds, per modality", "between seeds",
-                   "between modalities", "excess", "left out"], rows, left=4) + (
+        rows.append(
+            [
+                _e(s["bins"]),
+                _e(s["scope"]),
+                _e(
+                    ", ".join(
+                        f"{g} ({n}, {wins.get(g, float('nan')):.0%} at goal)" for g, n in zip(s["groups"], s["n"])
+                    )
+                ),
+                _e(within),
+                f"{s['pooled_within']:.3f}",
+                f"{s['pooled_between']:.3f}",
+                f"{s['excess']:+.0%} (p={_p(s['p_value'])})",
+                _e(", ".join(s["left_out"]) or "-"),
+            ]
+        )
+    return _table(
+        [
+            "bins",
+            "scope",
+            "modalities (solved agents, greedy episodes reaching the goal)",
+            "between seeds, per modality",
+            "between seeds",
+            "between modalities",
+            "excess",
+            "left out",
+        ],
+        rows,
+        left=4,
+    ) + (
         "<p>Each solved agent's final Q-table is played greedily from the same start positions; its trajectory is "
         "the distribution of the x-v states it visits on a fixed 12 x 12 grid. Distance: Jensen-Shannon (base 2, 0 = "
         "identical, 1 = disjoint). The yardstick is the distance between seeds of one modality; the excess is how much "
@@ -182,9 +226,11 @@ def render(report, out: Path) -> str:
         "figures": ("Figures", _figures(report, out)),
     }
     head = (
-        f"<h1>mcq report: {_e(report.experiment)}</h1><p>{report.runs} runs in {len(report.configurations)} configurations "
+        f"<h1>mcq report: {_e(report.experiment)}</h1>"
+        f"<p>{report.runs} runs in {len(report.configurations)} configurations "
         f"from <code>{_e(report.uri)}</code>; varying: {_e(', '.join(report.varying) or 'nothing')}. Generated "
-        f"{_e(report.generated)} by mcq {_e(report.mcq_version)}; runs from commits {_e(', '.join(report.commits))}.</p>"
+        f"{_e(report.generated)} by mcq {_e(report.mcq_version)}; "
+        f"runs from commits {_e(', '.join(report.commits))}.</p>"
         + "".join(f"<p><i>{_e(n)}</i></p>" for n in report.notes)
     )
     nav = " | ".join(f"<a href='#{k}'>{_e(t)}</a>" for k, (t, _) in sections.items())

@@ -33,7 +33,9 @@ def log_report(uri: str, mlflow_experiment: str, report, out: Path) -> str:
     try:
         client.log_metric(rid, "runs", report.runs)
         for verdict in ("holds", "does not hold", "inconclusive"):
-            client.log_metric(rid, f"claims_{verdict.replace(' ', '_')}", sum(c.verdict == verdict for c in report.claims))
+            client.log_metric(
+                rid, f"claims_{verdict.replace(' ', '_')}", sum(c.verdict == verdict for c in report.claims)
+            )
         client.log_artifacts(rid, str(out), "report")
     except BaseException:
         client.set_terminated(rid, status="FAILED")

@@ -42,7 +42,7 @@ class RunStore:
     def close(self) -> None:
         self._tmp.cleanup()
 
-    def __enter__(self) -> "RunStore":
+    def __enter__(self) -> RunStore:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -76,7 +76,8 @@ class RunStore:
     def tagged(self, key: str, value: str) -> list:
         """Training runs with tag ``key=value`` (never a report, a study or a study's trial)."""
         return [
-            r for r in self.search(f"tags.`{key}` = '{value}'")
+            r
+            for r in self.search(f"tags.`{key}` = '{value}'")
             if REPORT_KIND_TAG not in r.data.tags and "optuna.study" not in r.data.tags
         ]
 
@@ -88,7 +89,9 @@ class RunStore:
         dst.mkdir(exist_ok=True)
         local = dst / path
         if not local.exists():
-            mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path=path, dst_path=str(dst), tracking_uri=self.uri)
+            mlflow.artifacts.download_artifacts(
+                run_id=run_id, artifact_path=path, dst_path=str(dst), tracking_uri=self.uri
+            )
         return local
 
     def record(self, run) -> RunRecord:

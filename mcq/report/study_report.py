@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +28,10 @@ def _trial_seeds(store: RunStore, run) -> tuple[np.ndarray, list[float]]:
     """Per-seed episodes to solve of a trial, unsolved as inf (the study's penalty is dropped),
     and the best streaks when the study logged them (``seed_max_win_streak``)."""
     c = store.client
-    history = {key: {m.step: m.value for m in c.get_metric_history(run.info.run_id, key)}
-               for key in ("seed_episodes_to_solve", "seed_solved", "seed_max_win_streak")}
+    history = {
+        key: {m.step: m.value for m in c.get_metric_history(run.info.run_id, key)}
+        for key in ("seed_episodes_to_solve", "seed_solved", "seed_max_win_streak")
+    }
     values, solved, streaks = history.values()
     seeds = sorted(values)
     e = np.array([values[s] if solved.get(s) else np.inf for s in seeds])
@@ -60,8 +62,10 @@ def study_figure(trials: list[tuple[int, np.ndarray]], paper: np.ndarray | None,
         ok = np.isfinite(e)
         ax.plot(np.full(ok.sum(), number), e[ok], "o", color="tab:blue", ms=3, alpha=0.7)
         ax.plot(np.full((~ok).sum(), number), np.full((~ok).sum(), top * 1.4), "x", color="tab:red", ms=4)
-    handles = [plt.Line2D([], [], marker="o", ls="", color="tab:blue", label="a seed that solved"),
-               plt.Line2D([], [], marker="x", ls="", color="tab:red", label=f"a seed not solved within {top}")]
+    handles = [
+        plt.Line2D([], [], marker="o", ls="", color="tab:blue", label="a seed that solved"),
+        plt.Line2D([], [], marker="x", ls="", color="tab:red", label=f"a seed not solved within {top}"),
+    ]
     if paper is not None and paper.size and np.isfinite(np.median(paper)):
         ax.axhline(np.median(paper), color="black", ls="--", lw=1)
         handles.append(plt.Line2D([], [], color="black", ls="--", label="paper parameters: median over the same seeds"))
@@ -79,8 +83,12 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
     parents = [r for r in store.search(f"tags.`optuna.study` = '{study}'") if r.data.tags.get("mcq.kind") == "study"]
     if not parents:
         known = sorted({r.data.tags.get("optuna.study", "") for r in store.search("tags.`mcq.kind` = 'study'")})
-        raise ReportError("study", study, f"no finished study named {study} in {store.uri}; allowed: "
-                          + (", ".join(known) if known else "none yet (run python -m mcq.study)"))
+        raise ReportError(
+            "study",
+            study,
+            f"no finished study named {study} in {store.uri}; allowed: "
+            + (", ".join(known) if known else "none yet (run python -m mcq.study)"),
+        )
     parent = max(parents, key=lambda r: r.info.start_time or 0)
     pid = parent.info.run_id
     children = [r for r in store.search(f"tags.`mlflow.parentRunId` = '{pid}'")]
@@ -102,9 +110,10 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
     if best.get("paper"):
         seeds = best["paper"]["seeds"]
         paper_e = np.array([s["value"] if s["solved"] else np.inf for s in seeds])
-        values = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in best["paper"]["values"].items())
-        rows.insert(0, _row("paper parameters", "baseline", values, paper_e,
-                            [s["max_win_streak"] for s in seeds]))
+        values = ", ".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in best["paper"]["values"].items()
+        )
+        rows.insert(0, _row("paper parameters", "baseline", values, paper_e, [s["max_win_streak"] for s in seeds]))
     if best.get("best") and paper_e is not None:
         seeds = best["best"]["seeds"]
         b = np.array([s["value"] if s["solved"] else np.inf for s in seeds if s])
@@ -112,8 +121,13 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         comparisons.append({"panel": study, **asdict(c), "p_holm": c.p_value})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    figs = [Figure(_save(study_figure(trials, paper_e, study, top), out, "study_trials.png"), "Trials of the study",
-                   "Each trial's seeds; the dashed line is the paper's parameters' median on the same seeds.")]
+    figs = [
+        Figure(
+            _save(study_figure(trials, paper_e, study, top), out, "study_trials.png"),
+            "Trials of the study",
+            "Each trial's seeds; the dashed line is the paper's parameters' median on the same seeds.",
+        )
+    ]
     rep = Report(
         experiment=f"study {study}",
         uri=store.uri,
@@ -126,9 +140,11 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         claims=[],
         tuned=tuned or {"rows": [], "note": "not computed"},
         figures=figs,
-        notes=["A study's trials log only per-seed results: no episode arrays, so no per-episode figures and no claims, "
-               "and no mean reward before solving."],
-        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        notes=[
+            "A study's trials log only per-seed results: no episode arrays, so no per-episode figures and no claims, "
+            "and no mean reward before solving."
+        ],
+        generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         commits=[parent.data.tags.get("git_commit", "?")[:10]],
     )
     (out / "report.json").write_text(json.dumps(rep.to_json(), indent=1))

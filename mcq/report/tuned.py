@@ -18,8 +18,20 @@ from mcq.statistics import compare
 
 __all__ = ["COLUMNS", "tuned_section", "tuned_rows"]
 
-COLUMNS = ["definition", "modality", "study", "trials", "tuned solved", "paper solved", "tuned median", "paper median",
-           "tuned objective", "paper objective", "p (Mann-Whitney)", "best parameters"]
+COLUMNS = [
+    "definition",
+    "modality",
+    "study",
+    "trials",
+    "tuned solved",
+    "paper solved",
+    "tuned median",
+    "paper median",
+    "tuned objective",
+    "paper objective",
+    "p (Mann-Whitney)",
+    "best parameters",
+]
 
 
 def _episodes(seeds: list[dict]) -> np.ndarray:
@@ -43,20 +55,24 @@ def tuned_rows(studies: list[dict]) -> list[dict]:
         paper = _episodes((best.get("paper") or {}).get("seeds") or [])
         p = compare(tuned, paper).p_value if tuned.size and paper.size else float("nan")
         params = (best.get("best") or {}).get("params") or {k[5:]: v for k, v in tags.items() if k.startswith("best.")}
-        rows.append({
-            "definition": tags.get("study.definition", "?"),
-            "modality": tags.get("modality", "?"),
-            "study": tags.get("optuna.study", "?"),
-            "trials": int(metrics.get("n_complete", 0) + metrics.get("n_pruned", 0)),
-            "tuned solved": f"{int(np.isfinite(tuned).sum())}/{tuned.size}" if tuned.size else "-",
-            "paper solved": f"{int(np.isfinite(paper).sum())}/{paper.size}" if paper.size else "-",
-            "tuned median": _median(tuned),
-            "paper median": _median(paper),
-            "tuned objective": metrics.get("best_value"),
-            "paper objective": metrics.get("paper_value"),
-            "p (Mann-Whitney)": None if np.isnan(p) else float(p),
-            "best parameters": ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()),
-        })
+        rows.append(
+            {
+                "definition": tags.get("study.definition", "?"),
+                "modality": tags.get("modality", "?"),
+                "study": tags.get("optuna.study", "?"),
+                "trials": int(metrics.get("n_complete", 0) + metrics.get("n_pruned", 0)),
+                "tuned solved": f"{int(np.isfinite(tuned).sum())}/{tuned.size}" if tuned.size else "-",
+                "paper solved": f"{int(np.isfinite(paper).sum())}/{paper.size}" if paper.size else "-",
+                "tuned median": _median(tuned),
+                "paper median": _median(paper),
+                "tuned objective": metrics.get("best_value"),
+                "paper objective": metrics.get("paper_value"),
+                "p (Mann-Whitney)": None if np.isnan(p) else float(p),
+                "best parameters": ", ".join(
+                    f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()
+                ),
+            }
+        )
     return rows
 
 
@@ -71,8 +87,11 @@ def tuned_section(store) -> dict:
             entry["best"] = None
         studies.append(entry)
     if not studies:
-        return {"rows": [], "columns": COLUMNS,
-                "note": "No studies found in the store (python -m mcq.study study=tuned modality=<fm> adds one)."}
+        return {
+            "rows": [],
+            "columns": COLUMNS,
+            "note": "No studies found in the store (python -m mcq.study study=tuned modality=<fm> adds one).",
+        }
     rows = tuned_rows(studies)
     modalities = {r["modality"] for r in rows}
     note = (

@@ -32,8 +32,11 @@ class Baseline:
 
 def baseline_attr(defn: StudyDefinition, run_cfg: dict) -> str:
     cfg = baseline_config(defn, run_cfg)
-    payload = {"cfg": {k: v for k, v in cfg.items() if k != "tracking"}, "seeds": list(defn.seeds),
-               "objective": [defn.objective.statistic, defn.objective.unsolved_penalty]}
+    payload = {
+        "cfg": {k: v for k, v in cfg.items() if k != "tracking"},
+        "seeds": list(defn.seeds),
+        "objective": [defn.objective.statistic, defn.objective.unsolved_penalty],
+    }
     return "baseline." + hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 

@@ -77,7 +77,8 @@ def _no_sweeps(overrides: list[str]) -> None:
     for o, text in zip(parsed, overrides):
         if o.is_sweep_override():
             raise ConfigError(
-                o.get_key_element(), text.split("=", 1)[-1],
+                o.get_key_element(),
+                text.split("=", 1)[-1],
                 "a study command runs one study; allowed: one value (loop over modalities in the shell)",
             )
 
@@ -91,7 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if any(a in ("-m", "--multirun") or a.startswith("-") for a in argv):
         bad = next(a for a in argv if a.startswith("-"))
-        print(f"mcq.study: error: {bad} is not allowed; allowed: key=value overrides only (see --help)", file=sys.stderr)
+        print(
+            f"mcq.study: error: {bad} is not allowed; allowed: key=value overrides only (see --help)", file=sys.stderr
+        )
         return EXIT_BAD_INPUT
     try:
         cfg = compose_study(argv)

@@ -63,18 +63,26 @@ def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
         paper = b.baseline.value if b.baseline else None
         solved = f"{sum(1 for r in b.seeds if r and r['solved'])}/{sum(1 for r in b.seeds if r)}" if b.best else "-"
         p_solved = f"{sum(1 for r in b.baseline.seeds if r['solved'])}/{len(b.baseline.seeds)}" if b.baseline else "-"
-        rows.append([
-            b.modality, f"{c['COMPLETE']}/{c['PRUNED']}/{c['FAIL']}",
-            fmt(b.value) if b.value is not None else "-", fmt(paper) if paper is not None else "-",
-            f"{b.value / paper:.3f}" if (b.value is not None and paper) else "-",
-            solved, p_solved, *(fmt(b.params.get(k, "-")) for k in labels),
-        ])
+        rows.append(
+            [
+                b.modality,
+                f"{c['COMPLETE']}/{c['PRUNED']}/{c['FAIL']}",
+                fmt(b.value) if b.value is not None else "-",
+                fmt(paper) if paper is not None else "-",
+                f"{b.value / paper:.3f}" if (b.value is not None and paper) else "-",
+                solved,
+                p_solved,
+                *(fmt(b.params.get(k, "-")) for k in labels),
+            ]
+        )
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
     lines = ["  ".join(str(v).ljust(w) for v, w in zip(r, widths)).rstrip() for r in [head, *rows]]
     return (
-        f"comparison of '{defn.definition}' studies: best trial vs the paper's shared fixed parameters on the same seeds\n"
+        f"comparison of '{defn.definition}' studies: "
+        "best trial vs the paper's shared fixed parameters on the same seeds\n"
         + "\n".join(f"  {b.modality}: {b.study.user_attrs.get('mcq.objective', '?')}" for b in bests)
-        + "\n" + "\n".join(lines)
+        + "\n"
+        + "\n".join(lines)
     )
 
 
@@ -101,7 +109,9 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
         done = b.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         if done:
             done = sorted(done, key=lambda t: t.number)
-            hist.step([t.number for t in done], np.minimum.accumulate([t.value for t in done]), where="post", label=b.modality)
+            hist.step(
+                [t.number for t in done], np.minimum.accumulate([t.value for t in done]), where="post", label=b.modality
+            )
     ax.set_xticks(x, [b.modality for b in bests])
     ax.set_ylabel(f"{defn.objective.statistic} episodes to solve (dots: seeds)")
     ax.set_title("each modality tuned on its own vs the paper's shared parameters")
@@ -114,7 +124,9 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
     return fig
 
 
-def compare_studies(url: str, defn: StudyDefinition, modalities, tracking: TrackingSettings | None, settings, echo=print) -> str | None:
+def compare_studies(
+    url: str, defn: StudyDefinition, modalities, tracking: TrackingSettings | None, settings, echo=print
+) -> str | None:
     """Print the comparison; log it to MLflow when tracking is on (returns the run id)."""
     bests = load_bests(url, defn, modalities)
     table = comparison_table(bests, defn)
@@ -133,8 +145,10 @@ def compare_studies(url: str, defn: StudyDefinition, modalities, tracking: Track
     exp = experiment_id(client, tracking.experiment, tracking.uri)
     tags = {
         **{k: v for k, v in run_tags(settings, settings.engine).items() if k not in ("modality", "engine")},
-        "mcq.kind": "study-comparison", "study.definition": defn.definition,
-        "optuna.storage": shown_url(url), "modalities": ",".join(modalities),
+        "mcq.kind": "study-comparison",
+        "study.definition": defn.definition,
+        "optuna.storage": shown_url(url),
+        "modalities": ",".join(modalities),
         "optuna.studies": ",".join(b.study.study_name for b in bests),
     }
     run = client.create_run(exp, run_name=f"compare-{defn.definition}", tags=tags)

@@ -29,7 +29,15 @@ __all__ = [
 ]
 
 DEFINITION_KEYS = (
-    "definition", "description", "n_trials", "seeds", "objective", "sampler", "pruner", "space", "baseline",
+    "definition",
+    "description",
+    "n_trials",
+    "seeds",
+    "objective",
+    "sampler",
+    "pruner",
+    "space",
+    "baseline",
 )
 STATISTICS = ("mean", "median")
 
@@ -86,7 +94,12 @@ class StudyDefinition:
         """Hash of what the objective measures: run config (less seed and tracking), space, seeds, objective."""
         measured = {k: v for k, v in run_cfg.items() if k != "tracking"}
         measured["run"] = {k: v for k, v in measured.get("run", {}).items() if k != "seed"}
-        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds), "objective": raw.get("objective")}
+        payload = {
+            "run": measured,
+            "space": raw.get("space"),
+            "seeds": list(self.seeds),
+            "objective": raw.get("objective"),
+        }
         return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def describe_objective(self, settings: Settings) -> str:
@@ -124,7 +137,9 @@ def _algorithm(key: str, value: Any, names: tuple[str, ...], default: str, with_
         raise ConfigError(f"study.{key}.name", name, f"allowed: {', '.join(names)}")
     per_name = d.get("options") or {}
     if not isinstance(per_name, dict):
-        raise ConfigError(f"study.{key}.options", per_name, f"allowed: a mapping of {key} name -> Optuna keyword arguments")
+        raise ConfigError(
+            f"study.{key}.options", per_name, f"allowed: a mapping of {key} name -> Optuna keyword arguments"
+        )
     for n, opts in per_name.items():
         if n not in names:
             raise ConfigError(f"study.{key}.options.{n}", opts, f"unknown {key}; allowed: {', '.join(names)}")
@@ -182,7 +197,9 @@ def parse_definition(raw: dict, run_cfg: dict) -> StudyDefinition:
     if sampler.name == "grid":
         for p in space.params:
             if p.kind != "categorical":
-                raise ConfigError(f"study.space.{p.key}.kind", p.kind, "the grid sampler needs kind: categorical (list choices)")
+                raise ConfigError(
+                    f"study.space.{p.key}.kind", p.kind, "the grid sampler needs kind: categorical (list choices)"
+                )
         grid_size = 1
         for p in space.params:
             grid_size *= len(p.choices)

@@ -37,9 +37,15 @@ def check_pruner(defn) -> None:
         allowed = [p for p in inspect.signature(cls).parameters if p != "self"]
         for k, v in opts.items():
             if k not in allowed:
-                raise ConfigError(f"study.pruner.options.{name}.{k}", v, f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}")
+                raise ConfigError(
+                    f"study.pruner.options.{name}.{k}",
+                    v,
+                    f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}",
+                )
     cls_name = PRUNERS[spec.name]
     try:
         build_pruner(defn)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"study.pruner.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}") from None
+        raise ConfigError(
+            f"study.pruner.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}"
+        ) from None

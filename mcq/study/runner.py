@@ -48,7 +48,9 @@ class StudyRun:
         return self.tracking_seconds_serial / self.wall_seconds if self.wall_seconds > 0 else 0.0
 
 
-def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw_study: dict):
+def open_study(
+    url: str, options: StudyOptions, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw_study: dict
+):
     """The Optuna study, created or loaded; refuses one that measures something else."""
     import optuna
 
@@ -63,8 +65,12 @@ def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings:
     fingerprint = defn.fingerprint(run_cfg, raw_study)
     with lock.hold():
         study = optuna.create_study(
-            study_name=name, storage=storage, direction="minimize", load_if_exists=True,
-            sampler=build_sampler(defn), pruner=build_pruner(defn),
+            study_name=name,
+            storage=storage,
+            direction="minimize",
+            load_if_exists=True,
+            sampler=build_sampler(defn),
+            pruner=build_pruner(defn),
         )
         found = study.user_attrs.get("mcq.fingerprint")
         if found is None:
@@ -76,9 +82,11 @@ def open_study(url: str, options: StudyOptions, defn: StudyDefinition, settings:
             study.set_user_attr("mcq.seeds", list(defn.seeds))
         elif found != fingerprint:
             raise ConfigError(
-                "study.name", name,
+                "study.name",
+                name,
                 f"a study of that name in {shown_url(url)} measures another run config, space, seeds or objective "
-                f"(fingerprint {found}, this command {fingerprint}); resume it with its own config or choose another study.name",
+                f"(fingerprint {found}, this command {fingerprint}); "
+                "resume it with its own config or choose another study.name",
             )
     return study, storage, lock
 
@@ -172,10 +180,15 @@ def run_study(
         wall = time.perf_counter() - started
         best = best_trial(study)
         metrics = {
-            "n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"],
-            "n_trials": finished, "wall_seconds": wall, "trials_run": trials_run,
+            "n_complete": counts["COMPLETE"],
+            "n_pruned": counts["PRUNED"],
+            "n_failed": counts["FAIL"],
+            "n_trials": finished,
+            "wall_seconds": wall,
+            "trials_run": trials_run,
             "trials_per_second": trials_run / wall if wall > 0 else 0.0,
-            "tracking_seconds_children": track_children, "tracking_seconds_parent": parts["open"],
+            "tracking_seconds_children": track_children,
+            "tracking_seconds_parent": parts["open"],
             "worker_seconds": worker_seconds,
             "baseline_seconds": baseline_seconds,
         }
@@ -186,7 +199,10 @@ def run_study(
             tags.update({f"best.{k}": v for k, v in defn.space.from_optuna(best.params).items()})
         if baseline is not None:
             metrics["paper_value"] = baseline.value
-        texts = {"summary.txt": table + "\n", "best.json": json.dumps(_best_dict(study, defn, baseline), indent=2, default=str)}
+        texts = {
+            "summary.txt": table + "\n",
+            "best.json": json.dumps(_best_dict(study, defn, baseline), indent=2, default=str),
+        }
         status = "KILLED" if interrupted else ("FAILED" if code else "FINISHED")
         t1 = time.perf_counter()
         figures = not interrupted and getattr(tracking, "figures", True)  # tracking.figures=false skips them
@@ -204,11 +220,23 @@ def run_study(
     overlapped = 0.0 if in_process else parts["open"] + track_children
 
     wall = time.perf_counter() - started
-    run = StudyRun(study.study_name, code, options.workers, trials_run, wall, worker_seconds, serial, overlapped,
-                   baseline_seconds, parent)
+    run = StudyRun(
+        study.study_name,
+        code,
+        options.workers,
+        trials_run,
+        wall,
+        worker_seconds,
+        serial,
+        overlapped,
+        baseline_seconds,
+        parent,
+    )
     per_s = trials_run / wall if wall > 0 else 0.0
-    echo(f"mcq.study: {trials_run} trials in {wall:.1f} s ({per_s:.2f} trials/s) with {options.workers} worker(s); "
-         f"paper baseline {baseline_seconds:.1f} s")
+    echo(
+        f"mcq.study: {trials_run} trials in {wall:.1f} s ({per_s:.2f} trials/s) with {options.workers} worker(s); "
+        f"paper baseline {baseline_seconds:.1f} s"
+    )
     if parent:
         echo(
             f"mcq.study: tracking: parent run {parts['open']:.1f} s, {feed.count} child runs {track_children:.1f} s, "
@@ -239,8 +267,8 @@ class _Tracking:
     def start(self) -> None:
         if self.tracking is None:
             return
-        from mcq.study.trial_budget import StudyLock
         from mcq.study.tracking import ChildRuns, TrialLogger, open_parent
+        from mcq.study.trial_budget import StudyLock
 
         t0 = time.perf_counter()
         # Its own lock: two commands starting together share one parent, and workers claiming
@@ -249,7 +277,13 @@ class _Tracking:
         try:
             with lock.hold():
                 self.parent, _ = open_parent(
-                    self.tracking, self.study, self.defn, self.raw_study, self.run_cfg, self.settings, self.storage_shown
+                    self.tracking,
+                    self.study,
+                    self.defn,
+                    self.raw_study,
+                    self.run_cfg,
+                    self.settings,
+                    self.storage_shown,
                 )
         finally:
             lock.close()
@@ -257,7 +291,10 @@ class _Tracking:
         self.feed = ChildRuns(logger, self.study)
         self._feed_init = logger.seconds
         self.parts["open"] = time.perf_counter() - t0
-        self.echo(f"mcq.study: MLflow parent run {self.parent} in experiment '{self.tracking.experiment}' at {self.tracking.uri}")
+        self.echo(
+            f"mcq.study: MLflow parent run {self.parent} in experiment '{self.tracking.experiment}' "
+            f"at {self.tracking.uri}"
+        )
 
     def tick(self, pids) -> None:
         if self.feed is not None:
@@ -295,7 +332,9 @@ def _best_dict(study, defn: StudyDefinition, baseline) -> dict:
     out = {"study": study.study_name}
     if best is not None:
         out["best"] = {
-            "trial": best.number, "value": best.value, "params": defn.space.from_optuna(best.params),
+            "trial": best.number,
+            "value": best.value,
+            "params": defn.space.from_optuna(best.params),
             "seeds": [best.user_attrs.get(f"seed.{s}") for s in defn.seeds],
         }
     if baseline is not None:

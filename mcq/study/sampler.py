@@ -61,8 +61,12 @@ def check_sampler(defn) -> None:
     spec = defn.sampler
     cls_name, needs = SAMPLERS[spec.name]
     if needs and importlib.util.find_spec(needs) is None:
-        raise ConfigError("study.sampler.name", spec.name, f"needs the package {needs} (pip install {needs}); "
-                          f"allowed without it: {', '.join(n for n, (_, p) in SAMPLERS.items() if p is None)}")
+        raise ConfigError(
+            "study.sampler.name",
+            spec.name,
+            f"needs the package {needs} (pip install {needs}); "
+            f"allowed without it: {', '.join(n for n, (_, p) in SAMPLERS.items() if p is None)}",
+        )
     import optuna
 
     for name, opts in spec.declared_options().items():
@@ -70,9 +74,15 @@ def check_sampler(defn) -> None:
         allowed = [p for p in inspect.signature(cls).parameters if p not in ("self", "seed", "search_space")]
         for k, v in opts.items():
             if k not in allowed:
-                raise ConfigError(f"study.sampler.options.{name}.{k}", v, f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}")
+                raise ConfigError(
+                    f"study.sampler.options.{name}.{k}",
+                    v,
+                    f"unknown option of {cls.__name__}; allowed: {', '.join(allowed) or 'none'}",
+                )
     cls_name = SAMPLERS[spec.name][0]
     try:
         build_sampler(defn)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"study.sampler.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}") from None
+        raise ConfigError(
+            f"study.sampler.options.{spec.name}", dict(spec.options), f"{cls_name} refused them: {exc}"
+        ) from None

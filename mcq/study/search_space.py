@@ -171,7 +171,8 @@ def _check_key(key: str, spec: dict, cfg: dict) -> Any:
             where = ".".join(parts[:i])
             allowed = ", ".join(node) if isinstance(node, dict) else "none (not a section)"
             raise ConfigError(
-                f"study.space.{key}", spec,
+                f"study.space.{key}",
+                spec,
                 f"unknown config key; allowed keys in {repr(where) if where else 'the top level'}: {allowed}",
             )
         node = node[part]
@@ -183,7 +184,9 @@ def _check_key(key: str, spec: dict, cfg: dict) -> Any:
 def _num(key: str, field: str, value: Any, integer: bool) -> float | int:
     ok = not isinstance(value, bool) and isinstance(value, int if integer else (int, float))
     if not ok or (not integer and not math.isfinite(value)):
-        raise ConfigError(f"study.space.{key}.{field}", value, "allowed: an integer" if integer else "allowed: a finite number")
+        raise ConfigError(
+            f"study.space.{key}.{field}", value, "allowed: an integer" if integer else "allowed: a finite number"
+        )
     return value
 
 
@@ -198,7 +201,9 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
     index = spec.get("index")
     if index is not None:
         if not isinstance(current, list):
-            raise ConfigError(f"study.space.{key}.index", index, f"allowed only for a list-valued key ('{key}' is {current!r})")
+            raise ConfigError(
+                f"study.space.{key}.index", index, f"allowed only for a list-valued key ('{key}' is {current!r})"
+            )
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(current):
             raise ConfigError(f"study.space.{key}.index", index, f"allowed: 0 ... {len(current) - 1}")
     elif isinstance(current, list):
@@ -207,19 +212,25 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
     if kind == "categorical":
         for f in ("low", "high", "log", "step"):
             if spec.get(f) not in (None, False):
-                raise ConfigError(f"study.space.{key}.{f}", spec[f], "not allowed with kind: categorical (give choices)")
+                raise ConfigError(
+                    f"study.space.{key}.{f}", spec[f], "not allowed with kind: categorical (give choices)"
+                )
         choices = spec.get("choices")
         if not isinstance(choices, list) or not choices:
             raise ConfigError(f"study.space.{key}.choices", choices, "allowed: a non-empty list")
         for c in choices:
             if c is not None and not isinstance(c, (bool, int, float, str)):
-                raise ConfigError(f"study.space.{key}.choices", choices, "allowed: a list of numbers, strings, booleans")
+                raise ConfigError(
+                    f"study.space.{key}.choices", choices, "allowed: a list of numbers, strings, booleans"
+                )
         if len(set(map(repr, choices))) != len(choices):
             raise ConfigError(f"study.space.{key}.choices", choices, "allowed: each choice once")
         p = Param(key, kind, choices=tuple(choices), index=index)
     else:
         if spec.get("choices") is not None:
-            raise ConfigError(f"study.space.{key}.choices", spec["choices"], f"not allowed with kind: {kind} (give low, high)")
+            raise ConfigError(
+                f"study.space.{key}.choices", spec["choices"], f"not allowed with kind: {kind} (give low, high)"
+            )
         integer = kind == "int"
         for f in ("low", "high"):
             if f not in spec:
@@ -234,7 +245,9 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
         if log is True and low <= 0:
             raise ConfigError(f"study.space.{key}.low", low, "allowed: low > 0 on a log scale")
         if log == "complement" and (integer or high >= 1):
-            raise ConfigError(f"study.space.{key}.high", high, "allowed: a float range with high < 1 for log: complement")
+            raise ConfigError(
+                f"study.space.{key}.high", high, "allowed: a float range with high < 1 for log: complement"
+            )
         step = spec.get("step")
         if step is not None:
             step = _num(key, "step", step, integer)

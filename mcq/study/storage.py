@@ -34,12 +34,16 @@ def resolve_url(storage: str | None) -> str:
     try:
         parsed = make_url(url)
     except ArgumentError:
-        raise ConfigError("study.storage", url, f"not a SQLAlchemy URL; allowed: {', '.join(s + '://...' for s in SUPPORTED)}") from None
+        raise ConfigError(
+            "study.storage", url, f"not a SQLAlchemy URL; allowed: {', '.join(s + '://...' for s in SUPPORTED)}"
+        ) from None
     backend = parsed.get_backend_name()
     if backend not in SUPPORTED:
         raise ConfigError("study.storage", shown_url(url), f"allowed backends: {', '.join(SUPPORTED)}")
     if backend == "sqlite" and (not parsed.database or parsed.database == ":memory:"):
-        raise ConfigError("study.storage", url, "an in-memory SQLite cannot be shared or resumed; allowed: sqlite:///<file>")
+        raise ConfigError(
+            "study.storage", url, "an in-memory SQLite cannot be shared or resumed; allowed: sqlite:///<file>"
+        )
     return url
 
 

@@ -36,7 +36,9 @@ def seed_values(attrs: dict, seeds) -> list:
 
 
 def _seeds_text(results) -> str:
-    return " ".join("-" if r is None else fmt(int(r["value"]) if float(r["value"]).is_integer() else r["value"]) for r in results)
+    return " ".join(
+        "-" if r is None else fmt(int(r["value"]) if float(r["value"]).is_integer() else r["value"]) for r in results
+    )
 
 
 def _solved_text(results) -> str:
@@ -57,13 +59,20 @@ def summary_table(study, defn: StudyDefinition, settings: Settings, baseline=Non
     best_vals = defn.space.from_optuna(best.params) if best else {}
     paper_vals = baseline.values if baseline else {}
     best_name = f"best (trial {best.number})" if best else "best (none complete)"
-    rows = [(p.label, p.describe(), fmt(best_vals.get(p.label, "-")), fmt(paper_vals.get(p.label, "-")))
-            for p in defn.space.params]
+    rows = [
+        (p.label, p.describe(), fmt(best_vals.get(p.label, "-")), fmt(paper_vals.get(p.label, "-")))
+        for p in defn.space.params
+    ]
     b_seeds = baseline.seeds if baseline else None
     t_seeds = seed_values(best.user_attrs, defn.seeds) if best else None
     rows += [
         ("objective", "", fmt(best.value) if best else "-", fmt(baseline.value) if baseline else "not evaluated"),
-        ("per seed", ",".join(map(str, defn.seeds)), _seeds_text(t_seeds) if t_seeds else "-", _seeds_text(b_seeds) if b_seeds else "-"),
+        (
+            "per seed",
+            ",".join(map(str, defn.seeds)),
+            _seeds_text(t_seeds) if t_seeds else "-",
+            _seeds_text(b_seeds) if b_seeds else "-",
+        ),
         ("seeds solved", "", _solved_text(t_seeds) if t_seeds else "-", _solved_text(b_seeds) if b_seeds else "-"),
     ]
     head_row = ("", "searched", best_name, "paper")

@@ -92,7 +92,10 @@ class TrialLogger:
         if attrs.get("worker"):
             tags["worker"] = str(attrs["worker"])
         run = self.client.create_run(
-            self.experiment, start_time=_ms(trial.datetime_start), tags=tags, run_name=f"{self.study_name}-t{trial.number:04d}"
+            self.experiment,
+            start_time=_ms(trial.datetime_start),
+            tags=tags,
+            run_name=f"{self.study_name}-t{trial.number:04d}",
         )
         run_id = run.info.run_id
         ts = _ms(trial.datetime_complete) or int(time.time() * 1000)
@@ -110,7 +113,9 @@ class TrialLogger:
         metrics.append(Metric("seeds_done", float(len(seeds)), ts, 0))
         if trial.value is not None:
             metrics.append(Metric("objective", float(trial.value), ts, 0))
-        self.client.log_batch(run_id, metrics=metrics, params=params, tags=[RunTag("engine", seeds[0]["engine"])] if seeds else [])
+        self.client.log_batch(
+            run_id, metrics=metrics, params=params, tags=[RunTag("engine", seeds[0]["engine"])] if seeds else []
+        )
         self.client.set_terminated(run_id, status=_STATUS.get(state, "FAILED"), end_time=ts)
         self.seconds += time.perf_counter() - started
 
@@ -129,7 +134,7 @@ def concurrent_sqlite(uri: str) -> None:
 
     if urlparse(uri).scheme != "sqlite":
         return
-    path = uri[len("sqlite:///"):]
+    path = uri[len("sqlite:///") :]
     if not path or path == ":memory:":
         return
     conn = sqlite3.connect(path, timeout=60)
@@ -140,7 +145,13 @@ def concurrent_sqlite(uri: str) -> None:
 
 
 def open_parent(
-    tracking: TrackingSettings, study, defn: StudyDefinition, raw_study: dict, run_cfg: dict, settings: Settings, storage_shown: str
+    tracking: TrackingSettings,
+    study,
+    defn: StudyDefinition,
+    raw_study: dict,
+    run_cfg: dict,
+    settings: Settings,
+    storage_shown: str,
 ) -> tuple[str, bool]:
     """The study's parent run, created or reopened (RUNNING); returns (run id, created).
 
@@ -206,7 +217,10 @@ def _logged_trials(logger: TrialLogger) -> set[int]:
     token = None
     while True:
         page = client.search_runs(
-            [logger.experiment], filter_string=f"tags.`mlflow.parentRunId` = '{logger.parent}'", max_results=1000, page_token=token
+            [logger.experiment],
+            filter_string=f"tags.`mlflow.parentRunId` = '{logger.parent}'",
+            max_results=1000,
+            page_token=token,
         )
         have.update(int(r.data.tags["optuna.trial"]) for r in page if r.data.tags.get("optuna.trial", "").isdigit())
         token = page.token
@@ -240,7 +254,9 @@ class ChildRuns:
         from optuna.trial import TrialState
 
         n = 0
-        for t in self.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)):
+        for t in self.study.get_trials(
+            deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+        ):
             if t.number in self.logged or t.user_attrs.get("command") != self.me or _stale(t):
                 continue
             self.logger.log(t)

@@ -157,7 +157,9 @@ def run_worker(
                     if signals:
                         signals.interruptible = False
             stats.objective_seconds += time.perf_counter() - t0
-            frozen = _tell(study, storage, claimed.trial_id, trial, value if state == TrialState.COMPLETE else None, state)
+            frozen = _tell(
+                study, storage, claimed.trial_id, trial, value if state == TrialState.COMPLETE else None, state
+            )
             stats.trials += 1
             stats.states[frozen.state.name] = stats.states.get(frozen.state.name, 0) + 1
             echo(_line(job.study_name, frozen, time.perf_counter() - t0))
