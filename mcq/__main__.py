@@ -2,6 +2,13 @@
 
 import sys
 
-from mcq.cli import main
+from mcq.signals import run_command
 
-sys.exit(main())
+
+def _main() -> int:
+    from mcq.cli import main
+
+    return main()
+
+
+sys.exit(run_command(_main, "mcq"))

@@ -14,7 +14,6 @@ from pathlib import Path
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
 
 __all__ = ["main", "tracked_run", "CONF_DIR"]
 
@@ -108,6 +107,7 @@ def _hydra_entry(argv: list[str]) -> None:
     from omegaconf import OmegaConf
 
     from mcq.settings import ConfigError
+    from mcq.store import StoreError
 
     @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
     def _job(cfg) -> float | None:
@@ -116,6 +116,9 @@ def _hydra_entry(argv: list[str]) -> None:
         except ConfigError as exc:
             print(f"mcq: error: {exc}", file=sys.stderr)
             sys.exit(EXIT_BAD_INPUT)
+        except StoreError as exc:
+            print(f"mcq: error: {exc}", file=sys.stderr)
+            sys.exit(exc.exit_code)
         return summary.get("episodes_to_solve")
 
     sys.argv = [sys.argv[0], *argv]
@@ -125,6 +128,16 @@ def _hydra_entry(argv: list[str]) -> None:
 def main(argv: list[str] | None = None) -> int:
     entry_point = argv is None  # called as the process's command, which ends right after
     argv = list(sys.argv[1:] if argv is None else argv)
+    from mcq import signals
+
+    signals.install()
+    try:
+        return _main(argv, entry_point)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM, also while Hydra is imported
+        return signals.interrupted(exc, "mcq")
+
+
+def _main(argv: list[str], entry_point: bool) -> int:
     from hydra._internal.utils import get_args_parser
 
     from mcq.config_check import check_overrides
@@ -143,9 +156,6 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_BAD_INPUT
     try:
         _hydra_entry(argv)
-    except KeyboardInterrupt:
-        print("mcq: interrupted; the run is marked KILLED in MLflow", file=sys.stderr)
-        return EXIT_INTERRUPTED
     finally:
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and

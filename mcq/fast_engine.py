@@ -3,9 +3,11 @@
 :func:`run_fast` builds the arrays of a run (grid, Q-table, generators, result buffers),
 calls :func:`mcq.kernel.run_episodes` in resumable chunks of episodes, and assembles the same
 :class:`~mcq.result.RunResult` as :func:`mcq.gym_engine.run_gym`. A chunk ends at every
-snapshot episode (the table is copied between calls) and, when a progress callback is given,
-every :data:`CHUNK_EPISODES` episodes; a call costs tens of microseconds, so chunking costs
-no measurable throughput.
+snapshot episode (the table is copied between calls) and after at most
+:data:`CHUNK_STEPS` steps; a call costs tens of microseconds, so chunking costs no measurable
+throughput. The chunks run on a worker thread (:func:`mcq.signals.run_interruptibly`), so
+that Ctrl-C and SIGTERM are taken at once, even while the kernel compiles, and the worker
+stops at the next chunk's end.
 """
 
 from __future__ import annotations
@@ -21,11 +23,13 @@ from mcq.q_table import QTable
 from mcq.result import RunResult, Trajectories
 from mcq.seeding import agent_rng, env_rng, q_init_key
 from mcq.settings import ConfigError, Settings, fast_engine_unsupported
+from mcq.signals import run_interruptibly
 
-__all__ = ["CHUNK_EPISODES", "run_fast"]
+__all__ = ["CHUNK_STEPS", "run_fast"]
 
-CHUNK_EPISODES = 1000
-"""Episodes per kernel call between two progress reports."""
+CHUNK_STEPS = 200_000
+"""Steps at most per kernel call: about 10-40 ms, so an interrupted worker stops that soon,
+and the progress bar moves."""
 
 
 def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
@@ -57,9 +61,8 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
         np.zeros(n_max, dtype=np.float64),
     )
     snapshot_at = set(s_run.snapshot_episodes)
-    stops = sorted({e for e in snapshot_at if e < n_max} | {n_max})
-    if progress is not None:
-        stops = sorted(set(stops) | set(range(CHUNK_EPISODES, n_max, CHUNK_EPISODES)))
+    chunk = max(1, CHUNK_STEPS // max_steps)
+    stops = sorted({e for e in snapshot_at if e < n_max} | set(range(chunk, n_max, chunk)) | {n_max})
 
     def call(carry, stop):
         e0 = int(carry[0])
@@ -79,22 +82,27 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
         ep, rw, x, v, a = record
         return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
 
-    carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
-    call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+    def chunks(cancelled):
+        carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
+        call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+        started = time.perf_counter()
+        for stop in stops:
+            if cancelled():
+                break
+            carry, part = call(carry, stop)
+            parts.append(part)
+            episode, streak = int(carry[0]), int(carry[1])
+            if episode in snapshot_at and episode == stop:
+                snapshots[episode] = table.data()
+            if progress is not None:
+                progress(episode)
+            if streak >= s_run.wins_to_solve or episode >= n_max:
+                break
+        return carry, time.perf_counter() - started
+
     snapshots = {}
     parts = []
-    started = time.perf_counter()
-    for stop in stops:
-        carry, part = call(carry, stop)
-        parts.append(part)
-        episode, streak = int(carry[0]), int(carry[1])
-        if episode in snapshot_at and episode == stop:
-            snapshots[episode] = table.data()
-        if progress is not None:
-            progress(episode)
-        if streak >= s_run.wins_to_solve or episode >= n_max:
-            break
-    seconds = time.perf_counter() - started
+    carry, seconds = run_interruptibly(chunks)
     n = int(carry[0])
     rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
     trajectories = Trajectories(

@@ -1,9 +1,16 @@
-"""MLflow logging of one training run: the edge where results become a tracked run.
+"""MLflow logging of one run: the one lifecycle of every run mcq creates.
 
-It talks to MLflow through ``MlflowClient`` (no global active run), so that many runs, a
-Hydra multirun or a study's nested trials can log from one process without stepping on each
-other. A run opened here is always closed: FINISHED when the block ends cleanly, KILLED on
-Ctrl-C, FAILED on any other exception, with what was logged before kept.
+:class:`RunTracker` owns a run from its creation to its end status, for training runs,
+reports and a study's parent and comparison runs alike. It talks to MLflow through
+``MlflowClient`` (no global active run), so that many runs, a Hydra multirun or a study's
+nested trials can log from one process without stepping on each other. The store is opened
+through :func:`mcq.store.open_store` (one-line faults, safe creation, orphans ended).
+
+A run is created together with its params in one step that signals cannot cut, and always
+ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
+``mcq.signal``), FAILED on any other exception (tag ``error``), with what was logged before
+kept. The end, too, is held against a second signal. Only a process killed outright
+(SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
 """
 
 from __future__ import annotations
@@ -12,7 +19,6 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
-from urllib.parse import urlparse
 
 import numpy as np
 
@@ -21,6 +27,8 @@ from mcq.artifacts import write_episodes, write_q_table, write_trajectories
 from mcq.metrics import summary_metrics, window_stats
 from mcq.result import RunResult
 from mcq.settings import Settings, TrackingSettings, flatten
+from mcq.signals import deferred, signal_name, signal_number
+from mcq.store import StoreError, artifact_root, faults, open_store, process_tags
 
 __all__ = ["RunTracker", "run_name", "run_tags", "artifact_root", "git_commit"]
 
@@ -61,17 +69,6 @@ def run_tags(s: Settings, engine: str) -> dict[str, str]:
     return tags
 
 
-def artifact_root(uri: str) -> str | None:
-    """Artifacts beside a SQLite store (``<db dir>/mlruns``), so a store in a folder is whole."""
-    parsed = urlparse(uri)
-    if parsed.scheme != "sqlite":
-        return None
-    path = uri[len("sqlite:///") :]
-    if not path or path == ":memory:":
-        return None
-    return (Path(path).resolve().parent / "mlruns").as_uri()
-
-
 def experiment_id(client, name: str, uri: str) -> str:
     from mlflow.exceptions import MlflowException
 
@@ -85,7 +82,11 @@ def experiment_id(client, name: str, uri: str) -> str:
 
 
 class RunTracker:
-    """Context manager around one MLflow run; ``log_result`` logs everything of a result."""
+    """Context manager around one MLflow run; ``log_result`` logs everything of a result.
+
+    On Ctrl-C or SIGTERM the exception that leaves the block carries the ids of the runs it
+    ended as KILLED in ``killed_runs``, so that a command says so only when it is true.
+    """
 
     def __init__(
         self,
@@ -96,39 +97,56 @@ class RunTracker:
         parent_run_id: str | None = None,
         figures: bool = True,
     ):
-        from mlflow.tracking import MlflowClient
-
-        self.client = MlflowClient(tracking_uri=tracking.uri)
-        self.uri = tracking.uri
-        self.figures = figures
-        exp = experiment_id(self.client, tracking.experiment, tracking.uri)
-        if parent_run_id:
-            tags = {**tags, "mlflow.parentRunId": parent_run_id}
-        self.run = self.client.create_run(exp, run_name=name, tags=tags)
-        self.run_id = self.run.info.run_id
-        self.timings: dict[str, float] = {}
         from mlflow.entities import Param
 
+        self.uri = tracking.uri
+        self.figures = figures
+        self.run_id: str | None = None
+        self.timings: dict[str, float] = {}
+        self.client = open_store(tracking.uri)
+        tags = {**tags, **process_tags()}
+        if parent_run_id:
+            tags = {**tags, "mlflow.parentRunId": parent_run_id}
         items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
-        for i in range(0, len(items), _PARAM_BATCH):
-            self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
+        with faults(self.uri):
+            exp = experiment_id(self.client, tracking.experiment, tracking.uri)
+            try:
+                with deferred():  # a run never exists without its params
+                    self.run = self.client.create_run(exp, run_name=name, tags=tags)
+                    self.run_id = self.run.info.run_id
+                    for i in range(0, len(items), _PARAM_BATCH):
+                        self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
+            except BaseException as exc:
+                if self.run_id is not None:
+                    self._end(type(exc), exc)
+                raise
 
     def __enter__(self) -> RunTracker:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            status = "FINISHED"
-        elif issubclass(exc_type, KeyboardInterrupt):
-            status = "KILLED"
-        else:
-            status = "FAILED"
-            try:
-                self.client.set_tag(self.run_id, "error", f"{exc_type.__name__}: {exc}"[:5000])
-            except Exception:  # the store itself may be what failed
-                pass
-        self.client.set_terminated(self.run_id, status=status)
+        self._end(exc_type, exc)
         return False
+
+    def _end(self, exc_type, exc) -> None:
+        """End the run with the status the block's outcome means, however the store fares."""
+        with deferred():
+            if exc_type is None:
+                with faults(self.uri):
+                    self.client.set_terminated(self.run_id, status="FINISHED")
+                return
+            if issubclass(exc_type, KeyboardInterrupt):
+                status, tag = "KILLED", ("mcq.signal", signal_name(signal_number(exc)))
+            else:
+                status, tag = "FAILED", ("error", f"{exc_type.__name__}: {exc}"[:5000])
+            try:
+                if not isinstance(exc, StoreError):  # a store that failed gets one call, not two
+                    self.client.set_tag(self.run_id, *tag)
+                self.client.set_terminated(self.run_id, status=status)
+            except Exception:  # the store itself may be what failed; the next open ends the run
+                return
+            if status == "KILLED":
+                exc.killed_runs = [*getattr(exc, "killed_runs", []), self.run_id]
 
     def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
         from mlflow.entities import Metric
@@ -137,8 +155,19 @@ class RunTracker:
         self._log([Metric(k, float(v), ts, step) for k, v in metrics.items()])
 
     def _log(self, metrics) -> None:
-        for i in range(0, len(metrics), _BATCH):
-            self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
+        with faults(self.uri):
+            for i in range(0, len(metrics), _BATCH):
+                self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
+
+    def set_tags(self, tags: dict[str, str]) -> None:
+        from mlflow.entities import RunTag
+
+        with faults(self.uri):
+            self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+
+    def log_artifacts(self, local_dir: str | Path, artifact_path: str | None = None) -> None:
+        with faults(self.uri):
+            self.client.log_artifacts(self.run_id, str(local_dir), artifact_path)
 
     def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
         """Summary metrics, series, arrays and figures of a finished training run."""
@@ -174,7 +203,7 @@ class RunTracker:
             write_episodes(result, d / "episodes.npz")
             write_q_table(result, d / "q_table.npz")
             write_trajectories(result, d / "trajectories.npz")
-            self.client.log_artifacts(self.run_id, str(d))
+            self.log_artifacts(d)
         self.timings["artifacts"] = time.perf_counter() - t0
 
         if self.figures:
@@ -184,7 +213,8 @@ class RunTracker:
             from mcq.figures import run_figures
 
             for fname, fig in run_figures(result).items():
-                self.client.log_figure(self.run_id, fig, f"figures/{fname}")
+                with faults(self.uri):
+                    self.client.log_figure(self.run_id, fig, f"figures/{fname}")
                 plt.close(fig)
             self.timings["figures"] = time.perf_counter() - t0
         return summary

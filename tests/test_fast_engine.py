@@ -63,7 +63,7 @@ def test_progress_chunks_do_not_change_the_run(compose, monkeypatch):
         "run.snapshot_episodes=[10,400]",
     )
     plain = train(_fast(compose, *overrides))
-    monkeypatch.setattr(mcq.fast_engine, "CHUNK_EPISODES", 7)
+    monkeypatch.setattr(mcq.fast_engine, "CHUNK_STEPS", 7 * 200)  # 7 episodes of at most 200 steps
     seen = []
     chunked = train(_fast(compose, *overrides), progress=seen.append)
     assert _same(plain, chunked)

@@ -69,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     from mcq.report.runs import RunStore
     from mcq.report.study_report import build_study_report
     from mcq.report.tuned import tuned_section
+    from mcq.store import StoreError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -85,10 +86,17 @@ def main(argv: list[str] | None = None) -> int:
     except ReportError as exc:
         print(f"mcq.report: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except StoreError as exc:
+        print(f"mcq.report: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     for c in report.claims:
         print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
     if args["log"]:
-        rid = log_report(args["tracking.uri"], args["tracking.experiment"], report, Path(args["out"]))
+        try:
+            rid = log_report(args["tracking.uri"], args["tracking.experiment"], report, Path(args["out"]))
+        except StoreError as exc:
+            print(f"mcq.report: error: {exc}", file=sys.stderr)
+            return exc.exit_code
         print(
             f"mcq.report: logged as MLflow run {rid} in experiment '{args['tracking.experiment']}' "
             f"at {args['tracking.uri']}"
@@ -97,4 +105,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from mcq.signals import run_command
+
+    sys.exit(run_command(main, "mcq.report"))

@@ -20,6 +20,7 @@ from mcq.artifacts import read_episodes, read_q_table, read_trajectories
 from mcq.report.records import RunRecord
 from mcq.result import RunResult
 from mcq.settings import settings_from_dict
+from mcq.store import faults, mlflow_uri, open_store
 
 __all__ = ["RunStore", "REPORT_KIND_TAG"]
 
@@ -31,12 +32,10 @@ class RunStore:
     """The runs of one MLflow tracking URI, with their artifacts fetched on demand."""
 
     def __init__(self, uri: str):
-        from mlflow.tracking import MlflowClient
-
         # hundreds of small downloads: MLflow's per-download progress bar would drown the log
         os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
         self.uri = uri
-        self.client = MlflowClient(tracking_uri=uri)
+        self.client = open_store(uri, create=False)
         self._tmp = tempfile.TemporaryDirectory(prefix="mcq-report-")
 
     def close(self) -> None:
@@ -49,7 +48,8 @@ class RunStore:
         self.close()
 
     def experiment_ids(self) -> list[str]:
-        return [e.experiment_id for e in self.client.search_experiments()]
+        with faults(self.uri):
+            return [e.experiment_id for e in self.client.search_experiments()]
 
     def search(self, filter_string: str, experiment_ids: list[str] | None = None) -> list:
         """Every finished run matching ``filter_string`` (all pages)."""
@@ -59,7 +59,8 @@ class RunStore:
         full = "attributes.status = 'FINISHED'" + (f" and {filter_string}" if filter_string else "")
         runs, token = [], None
         while True:
-            page = self.client.search_runs(ids, filter_string=full, max_results=1000, page_token=token)
+            with faults(self.uri):
+                page = self.client.search_runs(ids, filter_string=full, max_results=1000, page_token=token)
             runs += list(page)
             token = page.token
             if not token:
@@ -89,9 +90,10 @@ class RunStore:
         dst.mkdir(exist_ok=True)
         local = dst / path
         if not local.exists():
-            mlflow.artifacts.download_artifacts(
-                run_id=run_id, artifact_path=path, dst_path=str(dst), tracking_uri=self.uri
-            )
+            with faults(self.uri):
+                mlflow.artifacts.download_artifacts(
+                    run_id=run_id, artifact_path=path, dst_path=str(dst), tracking_uri=mlflow_uri(self.uri)
+                )
         return local
 
     def record(self, run) -> RunRecord:

@@ -1,0 +1,176 @@
+"""Ctrl-C and SIGTERM as exceptions that a run's lifecycle can see, and exit codes for them.
+
+Python turns SIGINT into :class:`KeyboardInterrupt` but lets SIGTERM (``timeout``, a job
+scheduler, ``kill``) end the process on the spot, so nothing could mark its run. After
+:func:`install`, SIGTERM raises :class:`Terminated`, a ``KeyboardInterrupt`` subclass: every
+``except KeyboardInterrupt`` (ours, Hydra's, Optuna's) treats both alike, and
+:func:`exit_code` still tells them apart (130 and 143, the shell's 128 + signal number).
+
+Two places must not be cut short, and :func:`deferred` holds the signals there: creating a
+run together with its params, and ending it. A signal that arrives meanwhile is delivered
+right after.
+
+A compiled numba call never returns to the interpreter, so a signal waits for its end, and
+when the compiled code calls back into Python (numba does, to unpickle constants) the
+pending ``KeyboardInterrupt`` is raised inside that callback and surfaces as ``SystemError``.
+:func:`run_interruptibly` runs such a call on a worker thread: Python runs signal handlers
+in the main thread only, which stays free to take them at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from typing import TypeVar
+
+__all__ = [
+    "Terminated",
+    "install",
+    "exit_code",
+    "signal_name",
+    "interrupted",
+    "run_command",
+    "deferred",
+    "run_interruptibly",
+]
+
+_T = TypeVar("_T")
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+"""The signals that end a run as KILLED."""
+
+JOIN_POLL_SECONDS = 0.05
+"""How often the main thread wakes while it waits for a worker (a signal wakes it anyway)."""
+
+CANCEL_WAIT_SECONDS = 1.0
+"""How long an interrupted caller waits for its worker to stop at the next chunk boundary."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the main thread is, like ``KeyboardInterrupt`` for SIGINT."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__(signal_name(signum))
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated(signum)
+
+
+def install() -> None:
+    """Make SIGTERM raise :class:`Terminated` and SIGINT ``KeyboardInterrupt`` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    signal.signal(signal.SIGTERM, _raise_terminated)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # as under nohup: leave it ignored
+        return
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def signal_number(exc: BaseException) -> int:
+    return getattr(exc, "signum", signal.SIGINT)
+
+
+def exit_code(exc: BaseException) -> int:
+    """The shell's convention for a process ended by a signal: 128 + its number."""
+    return 128 + signal_number(exc)
+
+
+def signal_name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def interrupted(exc: BaseException, prog: str) -> int:
+    """Say on stderr what an interrupt ended (the runs marked KILLED, if any); the exit code."""
+    runs = getattr(exc, "killed_runs", [])
+    what = f"run {', '.join(runs)} marked KILLED in MLflow" if runs else "no run was in progress"
+    print(f"{prog}: interrupted by {signal_name(signal_number(exc))}; {what}", file=sys.stderr, flush=True)
+    return exit_code(exc)
+
+
+def run_command(main: Callable[[], int], prog: str) -> int:
+    """Run a command's ``main`` with the signals installed first, so that even its imports are covered."""
+    install()
+    try:
+        return main()
+    except KeyboardInterrupt as exc:
+        return interrupted(exc, prog)
+
+
+_depth = 0
+_pending: list[int] = []
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM for the block; one that arrived is delivered when it ends.
+
+    Nested blocks defer to the outermost. Outside the main thread signals never interrupt
+    Python code, so there is nothing to hold.
+    """
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if _depth:
+        _depth += 1
+        try:
+            yield
+        finally:
+            _depth -= 1
+        return
+    previous = {s: signal.getsignal(s) for s in HANDLED}
+    for s in HANDLED:
+        if previous[s] not in (signal.SIG_IGN, None):
+            signal.signal(s, lambda signum, frame: _pending.append(signum))
+    _depth = 1
+    try:
+        yield
+    finally:
+        _depth = 0
+        for s, handler in previous.items():
+            if handler is not None:
+                signal.signal(s, handler)
+        if _pending:
+            signum = _pending[0]
+            _pending.clear()
+            signal.raise_signal(signum)  # runs the restored handler, which raises here
+
+
+def run_interruptibly(work: Callable[[Callable[[], bool]], _T]) -> _T:
+    """``work(cancelled)`` on a worker thread, while the main thread stays ready for signals.
+
+    ``work`` must check ``cancelled()`` often (between compiled chunks) and return when it is
+    true. On a signal the main thread tells the worker to stop, waits briefly for it, and
+    raises the signal's exception. The worker is a daemon, so that a process ending on a
+    signal never waits for a compilation that cannot be cut short. Called outside the main
+    thread, ``work`` simply runs there.
+    """
+    cancel = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        return work(cancel.is_set)
+    outcome: list = []
+
+    def target() -> None:
+        try:
+            outcome.append((True, work(cancel.is_set)))
+        except BaseException as exc:  # handed to the caller's thread
+            outcome.append((False, exc))
+
+    worker = threading.Thread(target=target, name="mcq-compiled", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(JOIN_POLL_SECONDS)
+    except BaseException:
+        cancel.set()
+        worker.join(CANCEL_WAIT_SECONDS)
+        raise
+    ok, value = outcome[0]
+    if not ok:
+        raise value
+    return value
