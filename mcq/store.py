@@ -178,7 +178,7 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
     except OSError as exc:
         raise StoreError(
             uri,
-            f"the folder {folder} is not writable ({exc.strerror})",
+            f"cannot write in the folder {folder} ({exc.strerror})",
             "make it writable or choose another tracking.uri",
         ) from None
     try:
@@ -267,8 +267,11 @@ def _probe_database(uri: str, target: str) -> None:
 
 
 @contextlib.contextmanager
-def faults(uri: str) -> Iterator[None]:
-    """Turn the failure of a store call inside the block into a one-line :class:`StoreError`."""
+def faults(uri: str, run_id: str | None = None) -> Iterator[None]:
+    """Turn the failure of a store call inside the block into a one-line :class:`StoreError`.
+
+    ``run_id``: the run the call was logging to, which the line then says what becomes of.
+    """
     try:
         yield
     except StoreError:
@@ -276,7 +279,16 @@ def faults(uri: str) -> Iterator[None]:
     except Exception as exc:
         if not _is_store_fault(exc):
             raise
-        raise describe(uri, exc) from exc
+        error = describe(uri, exc)
+        if run_id is not None:
+            error = StoreError(
+                uri,
+                error.problem,
+                f"{error.remedy}; run {run_id} is ended FAILED, or if the store cannot be reached "
+                "marked KILLED by the next mcq command on this store",
+                error.exit_code,
+            )
+        raise error from exc
 
 
 def _is_store_fault(exc: Exception) -> bool:
@@ -295,8 +307,7 @@ def describe(uri: str, exc: BaseException) -> StoreError:
         return StoreError(
             uri,
             f"the tracking server does not answer ({text})",
-            "start it (mlflow server ...) or choose another tracking.uri; "
-            "the next command on this store marks a run it left RUNNING as KILLED",
+            "start it (mlflow server ...) or choose another tracking.uri",
         )
     if "readonly" in text or "read-only" in text:
         return StoreError(uri, f"the store is read-only ({text})", "make it writable or choose another tracking.uri")

@@ -155,18 +155,18 @@ class RunTracker:
         self._log([Metric(k, float(v), ts, step) for k, v in metrics.items()])
 
     def _log(self, metrics) -> None:
-        with faults(self.uri):
+        with faults(self.uri, self.run_id):
             for i in range(0, len(metrics), _BATCH):
                 self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
 
     def set_tags(self, tags: dict[str, str]) -> None:
         from mlflow.entities import RunTag
 
-        with faults(self.uri):
+        with faults(self.uri, self.run_id):
             self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
 
     def log_artifacts(self, local_dir: str | Path, artifact_path: str | None = None) -> None:
-        with faults(self.uri):
+        with faults(self.uri, self.run_id):
             self.client.log_artifacts(self.run_id, str(local_dir), artifact_path)
 
     def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
@@ -213,7 +213,7 @@ class RunTracker:
             from mcq.figures import run_figures
 
             for fname, fig in run_figures(result).items():
-                with faults(self.uri):
+                with faults(self.uri, self.run_id):
                     self.client.log_figure(self.run_id, fig, f"figures/{fname}")
                 plt.close(fig)
             self.timings["figures"] = time.perf_counter() - t0

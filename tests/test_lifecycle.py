@@ -1,0 +1,237 @@
+"""A run is never left RUNNING: real ``python -m mcq`` processes, real signals, real SQLite stores.
+
+The signal tests send the signal to the process group, as a terminal's Ctrl-C or a job
+scheduler's SIGTERM does, and time the process's end from the moment it was sent.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from lifecycle_support import (
+    LONG_RUN,
+    catches_sigterm,
+    copy_store,
+    metric_count,
+    runs,
+    signal_and_wait,
+    start,
+    stop,
+    wait_for,
+)
+from mlflow.tracking import MlflowClient
+
+from mcq.settings import TrackingSettings
+from mcq.signals import Terminated, deferred, run_interruptibly
+from mcq.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
+from mcq.tracking import RunTracker
+
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+@pytest.fixture(scope="module")
+def template(tmp_path_factory):
+    """One whole store, created once; each test starts from a copy."""
+    db = tmp_path_factory.mktemp("template") / "mlflow.db"
+    open_store(f"sqlite:///{db}", echo=lambda _: None)
+    return db
+
+
+def _assert_clean(err: str) -> None:
+    assert "Traceback" not in err and "SystemError" not in err, err
+
+
+# --- in-process: the pieces --------------------------------------------------------------
+
+
+def test_a_signal_inside_deferred_is_delivered_at_its_end():
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            reached.append("after the signal")
+    assert reached == ["after the signal"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_worker_stops_at_its_next_chunk_when_the_main_thread_is_interrupted():
+    chunks = []
+
+    def work(cancelled):
+        while not cancelled():
+            chunks.append(1)
+            if len(chunks) == 3:
+                signal.raise_signal(signal.SIGINT)  # handled in the main thread, not here
+            time.sleep(0.01)
+        return "stopped"
+
+    with pytest.raises(KeyboardInterrupt):
+        run_interruptibly(work)
+    seen = len(chunks)
+    assert seen >= 3
+    time.sleep(0.05)
+    assert len(chunks) == seen  # the worker has stopped
+
+
+def test_sigterm_ends_a_tracked_run_as_killed(tmp_path, template):
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    with pytest.raises(Terminated) as info:
+        with RunTracker(TrackingSettings(uri=uri), "x", {"a": 1}, {}) as tracker:
+            raise Terminated()
+    run = MlflowClient(uri).get_run(tracker.run_id)
+    assert run.info.status == "KILLED" and run.data.tags["mcq.signal"] == "SIGTERM"
+    assert run.data.params["a"] == "1" and info.value.killed_runs == [tracker.run_id]
+    assert run.data.tags[HOST_TAG] == process_tags()[HOST_TAG] and run.data.tags[PID_TAG].isdigit()
+
+
+def test_a_run_of_a_dead_process_is_marked_killed_and_a_live_one_kept(tmp_path, template):
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    client = open_store(uri)
+    exp = client.create_experiment("e")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    host = process_tags()[HOST_TAG]
+    orphan = client.create_run(exp, tags={HOST_TAG: host, PID_TAG: dead.stdout.strip()}).info.run_id
+    alive = client.create_run(exp, tags=process_tags()).info.run_id
+    elsewhere = client.create_run(exp, tags={HOST_TAG: "another-host", PID_TAG: dead.stdout.strip()}).info.run_id
+    assert end_orphans(client) == [orphan]
+    got = {r: client.get_run(r) for r in (orphan, alive, elsewhere)}
+    assert (
+        got[orphan].info.status == "KILLED"
+        and "ended without ending this run" in (got[orphan].data.tags[KILLED_REASON_TAG])
+    )
+    assert got[alive].info.status == "RUNNING" and got[elsewhere].info.status == "RUNNING"
+
+
+# --- real processes, real signals -----------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_ctrl_c_mid_training_in_a_multirun_kills_that_job_and_keeps_the_finished_one(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, "-m", *LONG_RUN, "run.max_episodes=5,3000000")
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["FINISHED", "RUNNING"], proc=proc)
+        time.sleep(1.5)  # well into the kernel's chunks
+        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    (first, _), (second, _) = runs(db)
+    assert [s for _, s in runs(db)] == ["FINISHED", "KILLED"]
+    assert f"interrupted by SIGINT; run {second} marked KILLED in MLflow" in err
+
+
+@pytest.mark.slow
+def test_sigterm_mid_training_kills_the_run_with_exit_143(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        time.sleep(1.5)
+        seconds, _, err = signal_and_wait(proc, signal.SIGTERM)
+    finally:
+        stop(proc)
+    assert proc.returncode == 143, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    [(run_id, status)] = runs(db)
+    assert status == "KILLED" and f"interrupted by SIGTERM; run {run_id} marked KILLED" in err
+    assert MlflowClient(f"sqlite:///{db}").get_run(run_id).data.tags["mcq.signal"] == "SIGTERM"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_start_up_exits_cleanly_and_leaves_no_run(tmp_path, template, signum):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    wait_for(lambda: catches_sigterm(proc.pid), poll=0.005)  # the first thing mcq does, before its imports
+    seconds, _, err = signal_and_wait(proc, signum)
+    assert proc.returncode == SIGNAL_EXIT[signum], err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    assert "marked KILLED" not in err and "no run was in progress" in err
+    assert all(status != "RUNNING" for _, status in runs(db))
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_artifacts_are_logged_kills_the_run(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    # Short training, then the summary metrics, the npz files and four figures.
+    proc = start(tmp_path, "modality=fm3", "discretizer.bins=25", "run.max_episodes=3000", "run.wins_to_solve=10000")
+    try:
+        wait_for(lambda: metric_count(db, "steps_total"), proc=proc, poll=0.01)
+        seconds, out, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    [(run_id, status)] = runs(db)
+    _assert_clean(err)
+    assert seconds < 2, seconds
+    if proc.returncode == 0:  # the signal came after the run had ended: it stays FINISHED
+        assert status == "FINISHED", (out, err)
+        pytest.skip("the run ended before the signal")
+    assert proc.returncode == 130 and status == "KILLED", err
+    assert f"run {run_id} marked KILLED" in err
+
+
+@pytest.mark.slow
+def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        signal_and_wait(proc, signal.SIGKILL)
+    finally:
+        stop(proc)
+    [(orphan, status)] = runs(db)
+    assert status == "RUNNING"  # nothing could end it
+    p = subprocess.run(
+        [sys.executable, "-m", "mcq", "run.max_episodes=5"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert p.returncode == 0, p.stderr
+    statuses = dict(runs(db))
+    assert statuses[orphan] == "KILLED" and list(statuses.values()).count("FINISHED") == 1
+    reason = MlflowClient(f"sqlite:///{db}").get_run(orphan).data.tags[KILLED_REASON_TAG]
+    assert f"process {proc.pid} " in reason and "SIGKILL" in reason
+
+
+@pytest.mark.slow
+def test_two_first_runs_at_once_on_a_new_store_are_both_logged(tmp_path):
+    procs = [start(tmp_path, "run.max_episodes=5", f"run.seed={seed}") for seed in (0, 1)]
+    try:
+        outs = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            stop(p)
+    assert [p.returncode for p in procs] == [0, 0], outs
+    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
+    said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
+    assert len(said) == 1, outs  # the one that created it says so; the other waited for it
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_the_store_is_created_leaves_no_store_and_the_next_run_works(tmp_path):
+    proc = start(tmp_path, "run.max_episodes=5")
+    try:
+        line = proc.stderr.readline()
+        while line and "creating the MLflow store" not in line:
+            line = proc.stderr.readline()
+        assert line, proc.communicate()
+        time.sleep(0.5)  # inside MLflow's schema migrations
+        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    assert not (tmp_path / "mlflow.db").exists() and not list(tmp_path.glob(".mlflow.db.creating-*"))
+    p = subprocess.run(
+        [sys.executable, "-m", "mcq", "run.max_episodes=5"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert p.returncode == 0, p.stderr
+    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED"]
