@@ -201,21 +201,7 @@ def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path,
 
 
 @pytest.mark.slow
-def test_two_first_runs_at_once_on_a_new_store_are_both_logged(tmp_path):
-    procs = [start(tmp_path, "run.max_episodes=5", f"run.seed={seed}") for seed in (0, 1)]
-    try:
-        outs = [p.communicate(timeout=300) for p in procs]
-    finally:
-        for p in procs:
-            stop(p)
-    assert [p.returncode for p in procs] == [0, 0], outs
-    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
-    said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
-    assert len(said) == 1, outs  # the one that created it says so; the other waited for it
-
-
-@pytest.mark.slow
-def test_ctrl_c_while_the_store_is_created_leaves_no_store_and_the_next_run_works(tmp_path):
+def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_logged(tmp_path):
     proc = start(tmp_path, "run.max_episodes=5")
     try:
         line = proc.stderr.readline()
@@ -230,8 +216,14 @@ def test_ctrl_c_while_the_store_is_created_leaves_no_store_and_the_next_run_work
     assert seconds < 2, seconds
     _assert_clean(err)
     assert not (tmp_path / "mlflow.db").exists() and not list(tmp_path.glob(".mlflow.db.creating-*"))
-    p = subprocess.run(
-        [sys.executable, "-m", "mcq", "run.max_episodes=5"], cwd=tmp_path, capture_output=True, text=True, timeout=300
-    )
-    assert p.returncode == 0, p.stderr
-    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED"]
+
+    procs = [start(tmp_path, "run.max_episodes=5", f"run.seed={seed}") for seed in (0, 1)]
+    try:
+        outs = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            stop(p)
+    assert [p.returncode for p in procs] == [0, 0], outs
+    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
+    said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
+    assert len(said) == 1, outs  # the one that created it says so; the other waited for it
