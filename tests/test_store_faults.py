@@ -199,7 +199,7 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        env=env(),
+        env={**env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},  # no job runner beside it
         start_new_session=True,
     )
     uri = f"http://127.0.0.1:{port}"
