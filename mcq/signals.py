@@ -93,12 +93,36 @@ def interrupted(exc: BaseException, prog: str) -> int:
 
 
 def run_command(main: Callable[[], int], prog: str) -> int:
-    """Run a command's ``main`` with the signals installed first, so that even its imports are covered."""
+    """Run a command's ``main`` with the signals installed first, so that even its imports are covered.
+
+    After an interrupt the process ends right away (``os._exit``, once the logs and streams are
+    flushed): its runs are already ended, and the interpreter's shutdown would otherwise join
+    threads (a compiled worker finishing its chunk), run the libraries' exit handlers and
+    restore the default SIGINT action, where a second Ctrl-C would print a traceback or end
+    the process by the signal instead of with exit code 130.
+    """
     install()
     try:
-        return main()
+        code = main()
     except KeyboardInterrupt as exc:
-        return interrupted(exc, prog)
+        code = interrupted(exc, prog)
+    if code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    import logging
+    import os
+
+    with deferred():
+        logging.shutdown()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
 
 
 _depth = 0

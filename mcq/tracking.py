@@ -107,13 +107,13 @@ class RunTracker:
         tags = {**tags, **process_tags()}
         if parent_run_id:
             tags = {**tags, "mlflow.parentRunId": parent_run_id}
-        items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
         with faults(self.uri):
             exp = experiment_id(self.client, tracking.experiment, tracking.uri)
             try:
                 with deferred():  # a run never exists without its params
                     self.run = self.client.create_run(exp, run_name=name, tags=tags)
                     self.run_id = self.run.info.run_id
+                    items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
                     for i in range(0, len(items), _PARAM_BATCH):
                         self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
             except BaseException as exc:

@@ -118,7 +118,9 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path):
             time.sleep(0.3)
         time.sleep(1.0)  # let training start
         proc.send_signal(signal.SIGINT)
+        sent = time.monotonic()
         _, err = proc.communicate(timeout=60)
+        seconds = time.monotonic() - sent
     finally:
         proc.kill()
     assert proc.returncode == 130, err
@@ -126,3 +128,5 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path):
     (run,) = _runs(uri)
     assert run.info.status == "KILLED"
     assert run.data.params["modality.name"] == "fm3"
+    assert f"run {run.info.run_id} marked KILLED" in err and "Traceback" not in err
+    assert seconds < 2, seconds

@@ -88,6 +88,21 @@ def test_sigterm_ends_a_tracked_run_as_killed(tmp_path, template):
     assert run.data.tags[HOST_TAG] == process_tags()[HOST_TAG] and run.data.tags[PID_TAG].isdigit()
 
 
+def test_ctrl_c_while_a_run_is_created_ends_it_killed_with_all_its_params(tmp_path, template):
+    class Interrupting:
+        def __str__(self):
+            signal.raise_signal(signal.SIGINT)  # Ctrl-C just after the run exists
+            return "late"
+
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    params = {"a": 1, "b": Interrupting(), "c": 3}
+    with pytest.raises(KeyboardInterrupt) as info:
+        RunTracker(TrackingSettings(uri=uri), "x", params, {})
+    [run_id] = info.value.killed_runs
+    run = MlflowClient(uri).get_run(run_id)
+    assert run.info.status == "KILLED" and run.data.params == {"a": "1", "b": "late", "c": "3"}
+
+
 def test_a_run_of_a_dead_process_is_marked_killed_and_a_live_one_kept(tmp_path, template):
     uri = f"sqlite:///{copy_store(template, tmp_path)}"
     client = open_store(uri)
