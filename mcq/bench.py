@@ -52,15 +52,26 @@ def _settings(config: dict, engine: str, episodes: int, seed: int = 0):
 
 
 def _throughput(settings, repeats: int) -> tuple[float, float]:
-    """Median steps per wall second of the training loop, and per CPU second of the thread."""
+    """Median steps per wall second of the training loop, and per CPU second of the thread.
+
+    Measured on a thread of its own: called from the main thread, the fast engine would run
+    its kernel on a worker thread (to stay responsive to Ctrl-C), whose CPU time the main
+    thread's clock does not count.
+    """
     from mcq.training import train
 
     wall, cpu = [], []
-    for _ in range(repeats):
+
+    def measure() -> None:
         t = time.thread_time()
         result = train(settings)
         cpu.append(result.steps_total / (time.thread_time() - t))
         wall.append(result.steps_total / result.train_seconds)
+
+    for _ in range(repeats):
+        thread = threading.Thread(target=measure)
+        thread.start()
+        thread.join()
     return statistics.median(wall), statistics.median(cpu)
 
 

@@ -167,10 +167,13 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
 
     folder = path.resolve().parent
     shown = str(path)
-    if not create and not (path.exists() and path.stat().st_size > 0):
-        raise StoreError(
-            uri, f"there is no MLflow store at {path.resolve()}", "run python -m mcq first, or name the store", 2
-        )
+    if not create:  # a reader: needs neither the lock nor a writable file
+        if not (path.exists() and path.stat().st_size > 0):
+            raise StoreError(
+                uri, f"there is no MLflow store at {path.resolve()}", "run python -m mcq first, or name the store", 2
+            )
+        _check_sqlite_file(uri, path, writable=False)
+        return
     try:
         folder.mkdir(parents=True, exist_ok=True)
         lock = ExclusiveFileLock(str(folder / f"{path.name}.store.lock"))
@@ -191,11 +194,12 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
         lock.__exit__(None, None, None)
 
 
-def _check_sqlite_file(uri: str, path: Path) -> None:
+def _check_sqlite_file(uri: str, path: Path, writable: bool = True) -> None:
     try:
         with open(path, "rb") as f:
             header = f.read(len(SQLITE_HEADER))
-        os.close(os.open(path, os.O_RDWR))
+        if writable:
+            os.close(os.open(path, os.O_RDWR))
     except PermissionError:
         raise StoreError(
             uri, f"{path} is read-only", f"make it writable (chmod u+w {path}) or choose another tracking.uri"
