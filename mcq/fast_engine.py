@@ -94,7 +94,7 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
             episode, streak = int(carry[0]), int(carry[1])
             if episode in snapshot_at and episode == stop:
                 snapshots[episode] = table.data()
-            if progress is not None:
+            if progress is not None and not cancelled():
                 progress(episode)
             if streak >= s_run.wins_to_solve or episode >= n_max:
                 break

@@ -45,8 +45,9 @@ HANDLED = (signal.SIGINT, signal.SIGTERM)
 JOIN_POLL_SECONDS = 0.05
 """How often the main thread wakes while it waits for a worker (a signal wakes it anyway)."""
 
-CANCEL_WAIT_SECONDS = 1.0
-"""How long an interrupted caller waits for its worker to stop at the next chunk boundary."""
+CANCEL_WAIT_SECONDS = 0.2
+"""How long an interrupted caller waits for its worker to stop at the next chunk boundary (a
+chunk takes tens of milliseconds; a compilation cannot be stopped and is left to the daemon)."""
 
 
 class Terminated(KeyboardInterrupt):
@@ -66,9 +67,8 @@ def install() -> None:
     if threading.current_thread() is not threading.main_thread():
         return
     signal.signal(signal.SIGTERM, _raise_terminated)
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # as under nohup: leave it ignored
-        return
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_DFL:  # a parent reset it; ignored (nohup) stays so
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def signal_number(exc: BaseException) -> int:

@@ -14,6 +14,17 @@ def mlflow_uri(tmp_path):
     return f"sqlite:///{tmp_path / 'mlflow.db'}"
 
 
+@pytest.fixture(scope="session")
+def mlflow_template(tmp_path_factory):
+    """A whole SQLite MLflow store, created once per session (creating one costs seconds):
+    copy it into a test's folder rather than create another."""
+    from mcq.store import open_store
+
+    db = tmp_path_factory.mktemp("mlflow-template") / "mlflow.db"
+    open_store(f"sqlite:///{db}", echo=lambda _: None)
+    return db
+
+
 @pytest.fixture
 def compose():
     """Compose the real config with overrides, as ``python -m mcq`` would."""

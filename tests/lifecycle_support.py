@@ -12,7 +12,13 @@ import sys
 import time
 from pathlib import Path
 
-LONG_RUN = ("modality=fm3", "discretizer.bins=25", "run.max_episodes=3000000", "run.wins_to_solve=100000000")
+LONG_RUN = (
+    "modality=fm3",
+    "discretizer.bins=25",
+    "run.max_episodes=3000000",
+    "run.wins_to_solve=100000000",
+    "tracking.figures=false",
+)
 """Trains for tens of seconds on the fast engine: never solves, 3 million episodes."""
 
 

@@ -33,12 +33,9 @@ from mcq.tracking import RunTracker
 SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
-@pytest.fixture(scope="module")
-def template(tmp_path_factory):
-    """One whole store, created once; each test starts from a copy."""
-    db = tmp_path_factory.mktemp("template") / "mlflow.db"
-    open_store(f"sqlite:///{db}", echo=lambda _: None)
-    return db
+@pytest.fixture
+def template(mlflow_template):
+    return mlflow_template
 
 
 def _assert_clean(err: str) -> None:
@@ -206,7 +203,11 @@ def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path,
     [(orphan, status)] = runs(db)
     assert status == "RUNNING"  # nothing could end it
     p = subprocess.run(
-        [sys.executable, "-m", "mcq", "run.max_episodes=5"], cwd=tmp_path, capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "mcq", "run.max_episodes=5", "tracking.figures=false"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert p.returncode == 0, p.stderr
     statuses = dict(runs(db))
@@ -217,7 +218,7 @@ def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path,
 
 @pytest.mark.slow
 def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_logged(tmp_path):
-    proc = start(tmp_path, "run.max_episodes=5")
+    proc = start(tmp_path, "run.max_episodes=5", "tracking.figures=false")
     try:
         line = proc.stderr.readline()
         while line and "creating the MLflow store" not in line:
@@ -232,7 +233,7 @@ def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_
     _assert_clean(err)
     assert not (tmp_path / "mlflow.db").exists() and not list(tmp_path.glob(".mlflow.db.creating-*"))
 
-    procs = [start(tmp_path, "run.max_episodes=5", f"run.seed={seed}") for seed in (0, 1)]
+    procs = [start(tmp_path, "run.max_episodes=5", "tracking.figures=false", f"run.seed={seed}") for seed in (0, 1)]
     try:
         outs = [p.communicate(timeout=300) for p in procs]
     finally:

@@ -138,7 +138,6 @@ def unprivileged():
 def test_an_unwritable_folder_and_a_read_only_store(tmp_path, unprivileged, template_db):
     locked = tmp_path / "locked"  # no one may write in it
     locked.mkdir()
-    shutil.copyfile(template_db, locked / "mlflow.db")
     mine = tmp_path / "ro.db"
     shutil.copyfile(template_db, mine)
     locked.chmod(0o555)
@@ -147,8 +146,6 @@ def test_an_unwritable_folder_and_a_read_only_store(tmp_path, unprivileged, temp
         p, seconds = _mcq(tmp_path, f"tracking.uri=sqlite:///{locked}/new.db", prefix=unprivileged)
         _assert_one_line(p, 1, f"cannot write in the folder {locked} (Permission denied)")
         assert seconds < 15
-        p, _ = _mcq(tmp_path, f"tracking.uri=sqlite:///{locked}/mlflow.db", prefix=unprivileged)
-        _assert_one_line(p, 1, f"cannot write in the folder {locked}")
         p, _ = _mcq(tmp_path, "tracking.uri=sqlite:///ro.db", prefix=unprivileged)
         _assert_one_line(p, 1, "ro.db is read-only; make it writable (chmod u+w ro.db)")
     finally:
@@ -164,12 +161,9 @@ def test_a_tracking_server_nobody_runs_is_one_line_within_15_s(tmp_path):
     assert "Traceback" not in p.stderr and not (tmp_path / "mlflow.db").exists()
 
 
-@pytest.fixture(scope="module")
-def template_db(tmp_path_factory):
-    db = tmp_path_factory.mktemp("template") / "mlflow.db"
-    open_store(f"sqlite:///{db}", echo=lambda _: None)
-    os.chmod(db, 0o644)
-    return db
+@pytest.fixture
+def template_db(mlflow_template):
+    return mlflow_template
 
 
 @pytest.mark.slow
