@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import logging
 import os
 import re
 import socket
@@ -97,6 +98,8 @@ def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = T
     """
     for key, value in BOUNDS.items():
         os.environ.setdefault(key, value)
+    # MLflow's "Creating initial MLflow database tables..." lines: mcq says it in its own words
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
     target = mlflow_uri(uri)
     first = target not in _opened
     with faults(uri):
