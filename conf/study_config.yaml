@@ -6,6 +6,7 @@ defaults:
   - config
   - study: tuned
   - _self_
+  - override schema: study   # a run's schema plus the study section
 
 study:
   name: null              # Optuna study name; null: <definition>-<modality>, e.g. tuned-fm3

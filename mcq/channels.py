@@ -70,10 +70,10 @@ def channel_ids(channels) -> np.ndarray:
     return np.asarray(ids, dtype=np.int64)
 
 
-def channel_bounds(channels, mode: str = "physical", overrides=()) -> tuple[np.ndarray, np.ndarray]:
+def channel_bounds(channels, mode: str = "physical", overrides=None) -> tuple[np.ndarray, np.ndarray]:
     """Low and high bound of each named channel: the bounds mode, then per-channel ``overrides``.
 
-    ``overrides`` is a sequence of ``(channel, low, high)`` (a modality's ``bounds``, such as the
+    ``overrides`` maps a channel to its ``[low, high]`` (a modality's ``bounds``, such as the
     paper code's FM4 that squeezed velocity into position's bounds). This is the one place
     channel bounds are decided: the grid, the observation wrapper's space and the figures' axes
     all come from here.
@@ -84,7 +84,7 @@ def channel_bounds(channels, mode: str = "physical", overrides=()) -> tuple[np.n
     table = BOUNDS_MODES[mode]
     low = np.array([table[c][0] for c in channels], dtype=np.float64)
     high = np.array([table[c][1] for c in channels], dtype=np.float64)
-    for name, lo, hi in overrides:
+    for name, (lo, hi) in (overrides or {}).items():
         i = channels.index(name)
         low[i], high[i] = lo, hi
     return low, high

@@ -7,24 +7,27 @@ code 2 before any run is logged.
 
 from __future__ import annotations
 
-import gc
 import sys
 import time
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
-EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
+from mcq.entry import CONF_DIR, EXIT_BAD_INPUT, App, run
 
-__all__ = ["main", "tracked_run", "CONF_DIR"]
+if TYPE_CHECKING:
+    from mcq.settings import Settings
+
+__all__ = ["main", "tracked_run", "validate", "CONF_DIR", "EXIT_BAD_INPUT"]
 
 
-def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
-    """Validate ``cfg``, train once, log to MLflow when enabled; returns (result, summary, run_id)."""
-    from mcq.settings import settings_from_dict
-    from mcq.training import engine_for, train
+def tracked_run(cfg, show_progress: bool = True, echo=print):
+    """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
-    settings = settings_from_dict(cfg)
+    Returns (result, summary, run_id).
+    """
+    from mcq.settings import Settings, settings_from_dict
+    from mcq.training import train
+
+    settings = cfg if isinstance(cfg, Settings) else settings_from_dict(cfg)
     with _Progress(settings.run.max_episodes, show_progress) as progress:
         if not settings.tracking.enabled:
             started = time.perf_counter()
@@ -38,12 +41,11 @@ def tracked_run(cfg: dict, show_progress: bool = True, echo=print):
             return result, summary, None
         from mcq.tracking import RunTracker, run_name, run_tags
 
-        engine = engine_for(settings)  # 'auto' resolved: the tag names the engine that runs
         with RunTracker(
             settings.tracking,
             run_name(settings),
             settings.to_dict(),
-            run_tags(settings, engine),
+            run_tags(settings, str(settings.engine)),
             figures=settings.tracking.figures,
         ) as tracker:
             started = time.perf_counter()
@@ -103,52 +105,30 @@ def _report(result, summary, run_id, settings, echo) -> None:
         echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
 
 
-def _hydra_entry(argv: list[str]) -> None:
-    import hydra
-    from omegaconf import OmegaConf
+def validate(cfg) -> Settings:
+    """A composed config as checked :class:`Settings`, refused when the run cannot fit in memory."""
+    from mcq.memory import preflight
+    from mcq.settings import settings_from_config
 
-    from mcq.settings import ConfigError
+    settings = settings_from_config(cfg)
+    preflight(settings)
+    return settings
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-    def _job(cfg) -> float | None:
-        try:
-            _, summary, _ = tracked_run(OmegaConf.to_container(cfg, resolve=True))
-        except ConfigError as exc:
-            print(f"mcq: error: {exc}", file=sys.stderr)
-            sys.exit(EXIT_BAD_INPUT)
-        return summary.get("episodes_to_solve")
 
-    sys.argv = [sys.argv[0], *argv]
-    _job()
+def _job(settings: Settings) -> None:
+    tracked_run(settings)
+
+
+APP = App(
+    prog="mcq",
+    config_name="config",
+    validate=validate,
+    job=_job,
+    multirun=True,
+    overlays=("experiment",),
+    interrupted="interrupted; the run is marked KILLED in MLflow",
+)
 
 
 def main(argv: list[str] | None = None) -> int:
-    entry_point = argv is None  # called as the process's command, which ends right after
-    argv = list(sys.argv[1:] if argv is None else argv)
-    from hydra._internal.utils import get_args_parser
-
-    from mcq.config_check import check_overrides
-    from mcq.settings import ConfigError, settings_from_dict
-
-    try:
-        args = get_args_parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    informational = args.help or args.hydra_help or args.info or args.cfg or args.shell_completion
-    if not informational:
-        try:
-            check_overrides(CONF_DIR, "config", list(args.overrides), settings_from_dict)
-        except ConfigError as exc:
-            print(f"mcq: error: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    try:
-        _hydra_entry(argv)
-    except KeyboardInterrupt:
-        print("mcq: interrupted; the run is marked KILLED in MLflow", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    finally:
-        if entry_point:
-            # Spare the interpreter's final garbage collection a walk over MLflow's and
-            # matplotlib's objects (about a second of every run); the process exits next.
-            gc.freeze()
-    return 0
+    return run(APP, argv)

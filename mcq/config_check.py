@@ -1,97 +1,270 @@
-"""Checks a command line's Hydra overrides before Hydra runs anything.
+"""Every config a command line asks for, checked before the first job runs.
 
-Hydra reports a bad override (an unknown key, a missing group option) with several lines
-and exit code 1, and in a multirun it only notices a bad value when that job starts, after
-earlier jobs were logged. mcq instead composes the config for every value of every sweep up
-front and turns any problem into one line naming the key, the value and what is allowed,
-which the entry point prints with exit code 2.
+Hydra composes a command line's config, and in a multirun its sweeper composes each job's
+once more just before launching it. mcq checks earlier and more: :func:`check_command_line`
+composes the config of a single run (or the base of a sweep) through Hydra's compose API,
+and :func:`check_jobs`, which :class:`mcq.sweeper.CheckedSweeper` calls with Hydra's own job
+list, validates every combination of every sweep as the job will see it. The job's overrides
+are applied by Hydra's own override machinery; only one composition per distinct choice of
+config groups is made, since the rest of a job's overrides are values.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Callable
+import random
+import sys
+from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-
-from omegaconf import OmegaConf
 
 from mcq.settings import ConfigError
 
-__all__ = ["check_overrides", "compose_config"]
+__all__ = ["JOB_CHECK_LIMIT", "compose_config", "check_command_line", "check_overrides", "check_jobs", "config_groups"]
+
+JOB_CHECK_LIMIT = 500
+"""Combinations a sweep check validates one by one. Above it, the check validates a sample of
+this size that holds every value of every swept key at least once, and says so."""
+
+
+def _initialize(conf_dir: Path):
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from mcq.settings import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    return initialize_config_dir(config_dir=str(conf_dir), version_base="1.3")
+
+
+def config_groups(conf_dir: Path) -> dict[str, list[str]]:
+    """Each top-level config group of ``conf_dir`` with its options (for hints)."""
+    return {d.name: sorted(p.stem for p in d.glob("*.yaml")) for d in sorted(conf_dir.iterdir()) if d.is_dir()}
 
 
 def compose_config(conf_dir: Path, config_name: str, overrides: list[str]) -> dict:
-    """The resolved config dict for ``overrides`` (no sweeps), via Hydra's compose API."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    """The resolved config dict for ``overrides`` (no sweeps), via Hydra's compose API.
 
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-        cfg = compose(config_name=config_name, overrides=overrides)
-    return OmegaConf.to_container(cfg, resolve=True)
+    Raises :class:`ConfigError` for what Hydra refuses while composing.
+    """
+    from hydra import compose
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
 
+    from mcq.config_errors import from_hydra
 
-def _expand(overrides: list[str]) -> list[list[str]]:
-    """One override list per value of each sweep, the other sweeps at their first value."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    parsed = OverridesParser.create().parse_overrides(overrides)
-    plain: list[str] = []
-    sweeps: list[tuple[int, list[str]]] = []
-    for i, o in enumerate(parsed):
-        if o.is_sweep_override():
-            key = o.get_key_element()
-            values = [f"{key}={v}" for v in o.sweep_string_iterator()]
-            sweeps.append((i, values))
-            plain.append(values[0])
-        else:
-            plain.append(overrides[i])
-    combos = [plain]
-    for i, values in sweeps:
-        for v in values[1:]:
-            c = list(plain)
-            c[i] = v
-            combos.append(c)
-    return combos
-
-
-def _one_line(exc: BaseException, override_list: list[str], defaults: dict) -> ConfigError:
-    text = str(exc)
-    m = re.search(r"Could not override '([^']+)'", text) or re.search(
-        r"Could not append to config\. An item is already at '([^']+)'", text
-    )
-    if m:
-        key = m.group(1)
-        value = next((o.split("=", 1)[1] for o in override_list if o.lstrip("+~").split("=", 1)[0] == key), "?")
-        parent, _, _ = key.rpartition(".")
-        node = defaults
-        for part in parent.split(".") if parent else []:
-            node = node.get(part, {}) if isinstance(node, dict) else {}
-        allowed = ", ".join(node) if isinstance(node, dict) else "none"
-        where = f"'{parent}'" if parent else "the top level"
-        return ConfigError(key, value, f"unknown config key; allowed keys in {where}: {allowed}")
-    m = re.search(r"Could not find '([^/']+)/([^']+)'", text)
-    if m:
-        group, value = m.group(1), m.group(2)
-        options = getattr(exc, "options", None) or re.findall(r"^\t(\S+)$", text, flags=re.M)
-        return ConfigError(group, value, f"unknown {group}; allowed: {', '.join(options)}")
-    first = " ".join(line.strip() for line in text.splitlines() if line.strip())
-    return ConfigError("overrides", " ".join(override_list), first)
-
-
-def check_overrides(conf_dir: Path, config_name: str, overrides: list[str], validate: Callable[[dict], object]) -> None:
-    """Compose and validate every value a command line asks for; raise :class:`ConfigError`."""
-    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
-    try:
-        combos = _expand(overrides)
-    except Exception as exc:  # the parser's own syntax errors
-        raise _one_line(exc, overrides, {}) from None
-    defaults = None
-    for combo in combos:
+    with _initialize(conf_dir):
         try:
-            cfg = compose_config(conf_dir, config_name, combo)
-        except Exception as exc:
-            if defaults is None:
-                defaults = compose_config(conf_dir, config_name, [])
-            raise _one_line(exc, combo, defaults) from None
-        validate(cfg)
+            cfg = compose(config_name=config_name, overrides=overrides)
+        except (HydraException, OmegaConfBaseException) as exc:
+            raise from_hydra(exc, overrides, config_groups(conf_dir)) from None
+    return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+
+
+def _split(overrides: list[str]):
+    """(parsed overrides, whether any sweeps); syntax errors as :class:`ConfigError`."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    parsed = []
+    for text in overrides:
+        try:
+            parsed.extend(parser.parse_overrides([text]))
+        except HydraException:
+            key, eq, value = text.partition("=")
+            raise ConfigError(
+                key if eq else text,
+                value if eq else None,
+                "not a valid override (an unbalanced quote?); allowed: key=value, "
+                "quoting a value as a whole with '...' or \"...\"",
+            ) from None
+    return parsed
+
+
+def check_command_line(
+    conf_dir: Path,
+    config_name: str,
+    overrides: list[str],
+    validate: Callable[[object], object],
+    multirun: bool,
+    overlay_groups: Sequence[str] = (),
+) -> int:
+    """Compose the command line's config and validate it, or every job of its sweep.
+
+    Raises :class:`ConfigError`; returns the number of configs checked. Overrides of
+    ``hydra.*`` are Hydra's own and left to it. ``overlay_groups`` are groups of
+    ``# @package _global_`` overlays that define a sweep: they need ``-m`` and a ``+``.
+    """
+    from hydra import compose
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf, open_dict
+    from omegaconf.errors import OmegaConfBaseException
+
+    from mcq.config_errors import from_hydra
+
+    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
+    parsed = _split(overrides)
+    groups = config_groups(conf_dir)
+    for o, text in zip(parsed, overrides):
+        key = o.get_key_element().lstrip("+~")
+        if key in overlay_groups and key in groups:
+            value = text.split("=", 1)[-1]
+            if not text.startswith("+"):
+                raise ConfigError(
+                    key, value, f"{key} is an overlay, added with a +; allowed: python -m mcq -m +{key}={value}"
+                )
+            if not multirun:
+                raise ConfigError(
+                    f"+{key}", value, f"an {key} is a sweep and needs -m; allowed: python -m mcq -m +{key}={value}"
+                )
+        if key == "seeds" and not any(k.lstrip("+").split("=")[0] in overlay_groups for k in overrides):
+            raise ConfigError(
+                key,
+                text.split("=", 1)[-1] if o.is_sweep_override() else o.value(),
+                "seeds is the seed count of an experiment overlay's sweep; "
+                "allowed: with one, e.g. python -m mcq -m +experiment=exp3 seeds=5 (a single run: run.seed=N)",
+            )
+        if o.is_sweep_override() and not multirun:
+            raise ConfigError(key, text.split("=", 1)[-1], "a sweep needs -m (multirun); allowed: one value")
+    plain = [text for o, text in zip(parsed, overrides) if not o.is_sweep_override()]
+    with _initialize(conf_dir):
+        try:
+            cfg = compose(config_name=config_name, overrides=plain, return_hydra_config=multirun)
+        except (HydraException, OmegaConfBaseException) as exc:
+            raise from_hydra(exc, plain, groups) from None
+        if not multirun:
+            validate(cfg)
+            return 1
+        # The jobs exactly as Hydra's basic sweeper will launch them: the config's sweep
+        # parameters (an overlay's hydra.sweeper.params), then the command line's.
+        swept = cfg.hydra.sweeper.params
+        params = OmegaConf.to_container(swept, resolve=True) if swept else {}
+        arguments = [f"{k}={v}" for k, v in params.items()] + overrides
+        (jobs,) = BasicSweeper.split_arguments(_split(arguments), None)
+        if not jobs or not jobs[0]:
+            with open_dict(cfg):
+                del cfg["hydra"]
+            validate(cfg)  # the reason a sweep came out empty (seeds=0) is usually a bad value
+            raise ConfigError("-m", " ".join(overrides), "the sweep has no jobs; allowed: a sweep of one value or more")
+        return check_jobs(config_name, jobs, validate, groups)
+
+
+def check_overrides(conf_dir: Path, config_name: str, overrides: list[str], validate) -> None:
+    """:func:`check_command_line` for a command that runs one job (no sweeps); ``validate``
+    receives the config as a plain dict."""
+    from omegaconf import OmegaConf
+
+    def plain(cfg):
+        return validate(OmegaConf.to_container(cfg, resolve=True, enum_to_str=True))
+
+    check_command_line(conf_dir, config_name, overrides, plain, multirun=False)
+
+
+def _sample(jobs: list[list[str]], limit: int, seed: int = 0) -> list[list[str]]:
+    """At most ``limit`` jobs holding every (key, value) of ``jobs`` at least once, when they fit."""
+    order = list(range(len(jobs)))
+    random.Random(seed).shuffle(order)
+    seen: set[str] = set()
+    picked: list[int] = []
+    for i in order:
+        if len(picked) >= limit:
+            break
+        if not seen.issuperset(jobs[i]):
+            seen.update(jobs[i])
+            picked.append(i)
+    chosen = set(picked)
+    picked += [i for i in order if i not in chosen][: max(0, limit - len(picked))]
+    return [jobs[i] for i in sorted(picked)]
+
+
+def check_jobs(
+    config_name: str,
+    jobs: Sequence[Sequence[str]],
+    validate: Callable[[object], object],
+    groups: dict[str, list[str]],
+    limit: int = JOB_CHECK_LIMIT,
+    echo=lambda line: print(line, file=sys.stderr),
+) -> int:
+    """Validate each job of a sweep as Hydra will compose it; returns how many were checked.
+
+    Runs inside an initialized Hydra. A bad job raises :class:`ConfigError` whose key names
+    the whole combination.
+    """
+    from hydra import compose
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from mcq.config_errors import from_hydra
+
+    jobs = [list(j) for j in jobs]
+    checked = jobs if len(jobs) <= limit else _sample(jobs, limit)
+    if len(checked) < len(jobs):
+        echo(
+            f"mcq: checking {len(checked):,} of the sweep's {len(jobs):,} combinations "
+            f"(a sample holding every value of every key; the check samples above {limit:,})"
+        )
+    varies = [len({job[i] for job in jobs}) > 1 for i in range(len(jobs[0]))] if jobs else []
+    bases: dict[tuple[str, ...], object] = {}
+    parsed_once: dict[str, object] = {}  # parsing an override (ANTLR) costs as much as checking it
+    for job in checked:
+        combination = " ".join(t for t, v in zip(job, varies) if v)
+        where = f"the combination {combination}: " if combination else ""
+        for text in job:
+            if text not in parsed_once:
+                (parsed_once[text],) = _split([text])
+        parsed = [parsed_once[text] for text in job]
+        is_group = [o.get_key_element().lstrip("+~").split("@")[0] in groups for o in parsed]
+        chosen = tuple(t for t, g in zip(job, is_group) if g)
+        values = [o for o, g in zip(parsed, is_group) if not g]
+        try:
+            if chosen not in bases:
+                bases[chosen] = compose(config_name=config_name, overrides=list(chosen))
+            with _applied(bases[chosen], values) as cfg:
+                validate(cfg)
+        except (HydraException, OmegaConfBaseException) as exc:
+            err = from_hydra(exc, job, groups)
+            raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
+        except ConfigError as err:
+            raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
+    return len(checked)
+
+
+@contextmanager
+def _applied(base, overrides):
+    """``base`` with ``overrides`` applied by Hydra's own override code, restored afterwards.
+
+    Restoring the few overridden keys costs a fraction of copying the whole config per job,
+    which would dominate a sweep's check. A deletion (``~key``) is applied to a copy.
+    """
+    import copy
+
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from omegaconf import Container, OmegaConf, open_dict
+
+    if any(o.is_delete() for o in overrides):
+        cfg = copy.deepcopy(base)
+        ConfigLoaderImpl._apply_overrides_to_config(overrides, cfg)
+        yield cfg
+        return
+    missing = object()
+    saved = []
+    for o in overrides:
+        key = o.key_or_group
+        old = OmegaConf.select(base, key, default=missing, throw_on_missing=False)
+        saved.append((key, OmegaConf.to_container(old) if isinstance(old, Container) else old))
+    try:
+        ConfigLoaderImpl._apply_overrides_to_config(overrides, base)
+        yield base
+    finally:
+        with open_dict(base):
+            for key, old in reversed(saved):
+                if old is missing:
+                    parent, _, leaf = key.rpartition(".")
+                    node = OmegaConf.select(base, parent) if parent else base
+                    if node is not None and leaf in node:
+                        del node[leaf]
+                else:
+                    OmegaConf.update(base, key, old, merge=False)

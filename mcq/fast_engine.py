@@ -20,7 +20,7 @@ from mcq.kernel import run_episodes
 from mcq.q_table import QTable
 from mcq.result import RunResult, Trajectories
 from mcq.seeding import agent_rng, env_rng, q_init_key
-from mcq.settings import ConfigError, Settings, fast_engine_unsupported
+from mcq.settings import Settings
 
 __all__ = ["CHUNK_EPISODES", "run_fast"]
 
@@ -29,13 +29,7 @@ CHUNK_EPISODES = 1000
 
 
 def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Train one agent in the compiled kernel; ``progress(episode)`` is called between chunks.
-
-    Raises :class:`~mcq.settings.ConfigError` when the kernel cannot run ``settings``.
-    """
-    reason = fast_engine_unsupported(settings)
-    if reason is not None:
-        raise ConfigError("engine", "fast", f"{reason}; allowed: gym, auto")
+    """Train one agent in the compiled kernel; ``progress(episode)`` is called between chunks."""
     s_run, s_agent = settings.run, settings.agent
     grid = settings.grid()
     table = QTable(grid.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)

@@ -28,7 +28,7 @@ class FeedbackChannels(gym.ObservationWrapper):
         ((3,), 0.0)
     """
 
-    def __init__(self, env: gym.Env, channels, bounds: str = "physical", overrides=()):
+    def __init__(self, env: gym.Env, channels, bounds: str = "physical", overrides=None):
         if not isinstance(env.observation_space, gym.spaces.Box) or env.observation_space.shape != (2,):
             raise TypeError(
                 f"FeedbackChannels needs a Box observation of shape (2,) (x, v), got {env.observation_space}"

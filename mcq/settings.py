@@ -1,23 +1,34 @@
-"""The validated settings of one training run, built from a plain (resolved) config dict.
+"""The one schema of a training run: typed dataclasses that Hydra composes into and OmegaConf checks.
 
-This is the boundary between Hydra's world and the core: the command line hands over a
-plain dict, and what comes out is frozen dataclasses whose every field is checked. Each
-error names the key, the value and what is allowed, in one line, so that a typo in a
-sweep fails before anything is trained or logged.
+Every key of the run config is declared here once, with its type, its default, its range
+and a docstring. The dataclasses are registered in Hydra's ConfigStore
+(:func:`register_configs`) as the schema of ``conf/config.yaml``, so the YAML files only
+choose values, Hydra rejects unknown keys and mistyped values itself, and the resolved
+config becomes :class:`Settings` through ``OmegaConf.to_object``, which runs each section's
+``__post_init__``: the range rules next to the fields, then the rules that join sections
+(bins per channel, the table budget). Each error names the key, the value and what is
+allowed, in one line (:class:`ConfigError`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+import typing
+from dataclasses import asdict, dataclass, field, fields
+from enum import Enum, StrEnum
+from typing import Any, ClassVar, Optional
 
 from mcq.channels import BOUNDS_MODES, CHANNELS, MODALITIES, channel_bounds, modality_label
 from mcq.discretizer import UniformGrid
+from mcq.mountain_car import ENV_ID, MAX_EPISODE_STEPS
 from mcq.q_table import dense_bytes
 
 __all__ = [
     "ConfigError",
+    "Engine",
+    "TableKind",
+    "BoundsMode",
     "EnvSettings",
     "ModalitySettings",
     "DiscretizerSettings",
@@ -26,17 +37,11 @@ __all__ = [
     "TrackingSettings",
     "Settings",
     "settings_from_dict",
-    "fast_engine_unsupported",
+    "settings_from_config",
+    "register_configs",
     "flatten",
+    "show_value",
 ]
-
-ENGINES = ("auto", "fast", "gym")
-FAST_ENV_IDS = ("MountainCar-v0",)
-TABLE_KINDS = ("auto", "dense", "sparse")
-
-#: Top-level keys only experiment overlays (conf/experiment/) set: they steer Hydra's sweep,
-#: not the run, so they are checked here but are not part of :class:`Settings`.
-OVERLAY_KEYS = ("seeds",)
 
 
 class ConfigError(ValueError):
@@ -44,32 +49,191 @@ class ConfigError(ValueError):
 
     def __init__(self, key: str, value: Any, allowed: str):
         self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"{key}={_show(value)} is not allowed; {allowed}")
+        shown = key if value is None else f"{key}={show_value(value)}"  # None: a flag, not a key
+        super().__init__(f"{shown} is not allowed; {allowed}")
 
 
-def _show(value: Any) -> str:
+def show_value(value: Any) -> str:
+    """A value as the user would type it; a string that would read as a number is quoted."""
+    if isinstance(value, Enum):
+        return str(value.value)
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e16:
+        return str(int(value))  # OmegaConf makes the 0 a user typed into 0.0
     if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_show(v) for v in value) + "]"
+        return "[" + ",".join(show_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{show_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, str):
+        import yaml
+
+        try:
+            reads_as = yaml.safe_load(value)
+        except yaml.YAMLError:
+            return value
+        return value if isinstance(reads_as, str) else repr(value)
     return str(value)
 
 
+# --- choices: Enums, so that OmegaConf's own check names what is allowed ----------------------
+
+
+class Engine(StrEnum):
+    fast = "fast"
+    """The whole loop in one compiled kernel (bit-identical to gym)."""
+    gym = "gym"
+    """The reference loop around the Gymnasium environment object."""
+
+
+class TableKind(StrEnum):
+    auto = "auto"
+    dense = "dense"
+    sparse = "sparse"
+
+
+BoundsMode = StrEnum("BoundsMode", {m: m for m in BOUNDS_MODES})
+"""Channel bounds modes, one per entry of :data:`mcq.channels.BOUNDS_MODES`."""
+
+EnvId = StrEnum("EnvId", {ENV_ID: ENV_ID})
+"""The environments both engines reproduce: MountainCar-v0 only."""
+
+
+# --- range rules, declared next to their fields ---------------------------------------------
+
+
 @dataclass(frozen=True)
-class EnvSettings:
-    id: str = "MountainCar-v0"
-    """Gymnasium id; the fast engine reproduces only MountainCar-v0's dynamics."""
-    max_episode_steps: int = 200
+class Range:
+    """Allowed interval of a number; every bounded float must also be finite (NaN fails)."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    what: str | None = None
+    """What to say is allowed instead of the interval (e.g. 'an integer run seed')."""
+
+    def holds(self, v: float) -> bool:
+        if not math.isfinite(v):
+            return False
+        if self.low is not None and not (v > self.low if self.low_open else v >= self.low):
+            return False
+        return self.high is None or (v < self.high if self.high_open else v <= self.high)
+
+    def describe(self, name: str, integer: bool = False) -> str:
+        """``0 < alpha <= 1`` for an interval, ``an integer >= 1`` for a lower bound alone."""
+        if self.what:
+            return self.what
+        lo = None if self.low is None else f"{self.low:g}"
+        hi = None if self.high is None else f"{self.high:g}"
+        if lo is not None and hi is not None:
+            return f"{lo} {'<' if self.low_open else '<='} {name} {'<' if self.high_open else '<='} {hi}"
+        kind = "an integer" if integer else "a number"
+        if lo is not None:
+            return f"{kind} {'>' if self.low_open else '>='} {lo}"
+        return f"{kind} {'<' if self.high_open else '<='} {hi}" if hi is not None else kind
+
+
+def ranged(default, low=None, high=None, *, low_open=False, high_open=False, what=None):
+    """A dataclass field whose value must lie in the range (checked by :class:`_Section`)."""
+    return field(default=default, metadata={"range": Range(low, high, low_open, high_open, what)})
+
+
+@functools.cache
+def _integer_fields(cls) -> dict[str, bool]:
+    """Which fields of a section are typed int (or Optional[int]): their errors say 'an integer'."""
+    hints = typing.get_type_hints(cls)
+    return {name: hint is int or hint == Optional[int] for name, hint in hints.items()}  # noqa: UP045
+
+
+class _Section:
+    """Checks every field's range rule, and that every float is finite, after construction.
+
+    Subclasses name their config key (``_key``) so that an error names the full key.
+    """
+
+    _key: ClassVar[str] = ""
+    _flat_keys: ClassVar[bool] = False
+    """An unknown key is answered with every dotted key of the section (a small config)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            rule = f.metadata.get("range")
+            if rule is not None and value is not None:
+                integer = _integer_fields(type(self)).get(f.name, False)
+                number = not isinstance(value, bool) and isinstance(value, (int, float))
+                if not number or not math.isfinite(value):
+                    what = rule.describe(f.name, integer)
+                    lead = "" if what.startswith(("an ", "a ")) else "a finite number, "
+                    raise ConfigError(self._name(f.name), value, f"allowed: {lead}{what}")
+                if not rule.holds(value):
+                    raise ConfigError(self._name(f.name), value, f"allowed: {rule.describe(f.name, integer)}")
+            elif isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(self._name(f.name), value, "allowed: a finite number")
+
+    def _name(self, name: str) -> str:
+        return f"{self._key}.{name}" if self._key else name
+
+
+def _finite_pair(key: str, value, rule: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ConfigError(key, value, f"allowed: [low, high] with {rule}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(key, value, f"allowed: [low, high] of finite numbers with {rule}")
+    return float(value[0]), float(value[1])
+
+
+# --- the sections ---------------------------------------------------------------------------
+
+
+@dataclass
+class EnvSettings(_Section):
+    _key: ClassVar[str] = "env"
+    id: EnvId = EnvId[ENV_ID]
+    """Gymnasium id; both engines reproduce MountainCar-v0 (the fast engine its dynamics exactly)."""
+    max_episode_steps: int = ranged(MAX_EPISODE_STEPS, 1)
     """Time limit of an episode (MountainCar-v0's own is 200)."""
 
 
-@dataclass(frozen=True)
-class ModalitySettings:
+@dataclass
+class ModalitySettings(_Section):
+    _key: ClassVar[str] = "modality"
     name: str = "fm0"
     """Preset name (fm0 ... fm4, Table II) or a label for a custom channel list."""
     channels: tuple[str, ...] = MODALITIES["fm0"]
     """Feedback channels the agent observes, a subset of x, v, x_prev, v_prev, dx, dv."""
-    bounds: tuple[tuple[str, float, float], ...] = ()
+    bounds: dict[str, list[float]] = field(default_factory=dict)
     """Per-channel bounds that replace the discretizer's mode, e.g. ``{v: [-1.2, 0.6]}``
     (how the paper code's FM4 squeezed velocity into position's bounds)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.name:
+            raise ConfigError("modality.name", self.name, f"allowed: {', '.join(MODALITIES)} or a label")
+        channels = self.channels
+        if isinstance(channels, str) or not isinstance(channels, (list, tuple)) or not channels:
+            raise ConfigError("modality.channels", channels, f"allowed: a non-empty list of {', '.join(CHANNELS)}")
+        for c in channels:
+            if c not in CHANNELS:
+                raise ConfigError(
+                    "modality.channels", channels, f"unknown channel {c!r}; allowed: {', '.join(CHANNELS)}"
+                )
+        if len(set(channels)) != len(channels):
+            raise ConfigError("modality.channels", channels, "allowed: each channel at most once")
+        self.channels = tuple(channels)
+        bounds = {}
+        for c, pair in (self.bounds or {}).items():
+            if c not in channels:
+                raise ConfigError(
+                    f"modality.bounds.{c}",
+                    pair,
+                    f"allowed: bounds only for this modality's channels ({', '.join(channels)})",
+                )
+            lo, hi = _finite_pair(f"modality.bounds.{c}", pair, "low < high")
+            if not lo < hi:
+                raise ConfigError(f"modality.bounds.{c}", pair, "allowed: [low, high] with low < high")
+            bounds[c] = [lo, hi]
+        self.bounds = bounds
 
     @property
     def label(self) -> str:
@@ -77,83 +241,157 @@ class ModalitySettings:
         return modality_label(self.name, self.channels) if not self.bounds else self.name
 
 
-@dataclass(frozen=True)
-class DiscretizerSettings:
+@dataclass
+class DiscretizerSettings(_Section):
+    _key: ClassVar[str] = "discretizer"
     name: str = "uniform"
-    """Only a uniform grid exists today."""
-    bins: tuple[int, ...] = (10, 10)
-    """Bins per channel (a single int in the config applies to every channel)."""
-    bounds: str = "physical"
+    """Only a uniform grid exists (gymnasium.wrappers.DiscretizeObservation's)."""
+    bins: Any = 10
+    """Bins per channel: one int for every channel, or a list with one per channel (a tuple once
+    checked). Typed Any because OmegaConf has no int-or-list type; :class:`Settings` checks it."""
+    bounds: BoundsMode = BoundsMode["physical"]
     """'physical' (environment and dynamics bounds) or 'paper' (the paper code's doubled deltas)."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.name != "uniform":
+            raise ConfigError("discretizer.name", self.name, "allowed: uniform")
 
-@dataclass(frozen=True)
-class AgentSettings:
+
+@dataclass
+class AgentSettings(_Section):
+    _key: ClassVar[str] = "agent"
     name: str = "q_learning"
-    alpha: float = 0.1
-    """Learning rate, in (0, 1]."""
-    gamma: float = 0.95
-    """Discount, in [0, 1]."""
-    epsilon: float = 0.95
-    """Exploration probability of the first episode, in [0, 1]."""
-    epsilon_decay: float = 0.35
-    """Factor applied to epsilon after every episode, in (0, 1]."""
-    epsilon_min: float = 0.0
-    """Floor of epsilon, in [0, epsilon]."""
+    """Only tabular Q-learning exists (the paper's Algorithm 1)."""
+    alpha: float = ranged(0.1, 0.0, 1.0, low_open=True)
+    """Learning rate."""
+    gamma: float = ranged(0.95, 0.0, 1.0)
+    """Discount."""
+    epsilon: float = ranged(0.95, 0.0, 1.0)
+    """Exploration probability of the first episode."""
+    epsilon_decay: float = ranged(0.35, 0.0, 1.0, low_open=True)
+    """Factor applied to epsilon after every episode."""
+    epsilon_min: float = ranged(0.0, 0.0, 1.0)
+    """Floor of epsilon, at most epsilon."""
     q_init: tuple[float, float] = (0.0, 2.0)
-    """Initial Q-values are uniform in [low, high): the paper's optimistic start."""
+    """Initial Q-values are uniform in [low, high): the paper's optimistic start (rewards are <= 0)."""
     goal_reward: float = 0.0
-    """Target of the step that reaches the goal (no bootstrap)."""
-    max_table_mb: float = 256.0
+    """Target of the step that reaches the goal (no bootstrap; a time-limit truncation bootstraps)."""
+    max_table_mb: float = ranged(256.0, 0.0, low_open=True)
     """Budget of a dense table; above it 'auto' chooses a sparse one."""
-    table: str = "auto"
-    """'auto', 'dense' or 'sparse'."""
+    table: TableKind = TableKind.auto
+    """'dense', 'sparse' (visited states only) or 'auto' (dense when it fits max_table_mb)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.name != "q_learning":
+            raise ConfigError("agent.name", self.name, "allowed: q_learning")
+        if self.epsilon_min > self.epsilon:
+            raise ConfigError(
+                "agent.epsilon_min", self.epsilon_min, f"allowed: 0 <= epsilon_min <= epsilon ({self.epsilon:g})"
+            )
+        lo, hi = _finite_pair("agent.q_init", self.q_init, "low <= high")
+        if hi < lo:
+            raise ConfigError("agent.q_init", self.q_init, "allowed: [low, high] with low <= high")
+        self.q_init = (lo, hi)
 
 
-@dataclass(frozen=True)
-class RunSettings:
-    seed: int = 0
+@dataclass
+class RunSettings(_Section):
+    _key: ClassVar[str] = "run"
+    seed: int = ranged(0, 0)
     """Seeds the environment, the exploration stream and the initial Q-values."""
-    max_episodes: int = 10000
+    max_episodes: int = ranged(10000, 1)
     """Episodes at most."""
-    wins_to_solve: int = 10
-    """Consecutive wins that count as solved (the run stops there)."""
-    stats_every: int = 100
+    wins_to_solve: int = ranged(10, 1)
+    """Consecutive goal-reaching episodes that count as solved (the run stops there)."""
+    stats_every: int = ranged(100, 1)
     """Window of the min/mean/max reward series (the paper used 2)."""
-    record_every: int = 25
+    record_every: int = ranged(25, 1)
     """Keep the trajectory of every k-th episode (and of the last one)."""
     snapshot_episodes: tuple[int, ...] = (400, 800, 1200)
-    """Episodes after which a copy of the Q-table is kept for the figures."""
+    """Episodes after which a copy of the Q-table is kept for the figures (those past the run are dropped)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        snaps = self.snapshot_episodes
+        if not isinstance(snaps, (list, tuple)) or any(isinstance(e, bool) or not isinstance(e, int) for e in snaps):
+            raise ConfigError("run.snapshot_episodes", snaps, "allowed: a list of episode numbers >= 1")
+        if any(e < 1 for e in snaps):
+            raise ConfigError("run.snapshot_episodes", snaps, "allowed: a list of episode numbers >= 1")
+        self.snapshot_episodes = tuple(sorted(set(snaps)))
 
 
-@dataclass(frozen=True)
-class TrackingSettings:
-    uri: str = "sqlite:///mlflow.db"
-    """MLflow tracking URI."""
+@dataclass
+class TrackingSettings(_Section):
+    _key: ClassVar[str] = "tracking"
+    uri: str = "${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}"
+    """MLflow tracking URI: $MLFLOW_TRACKING_URI, else a SQLite store in the launch folder."""
     experiment: str = "mcq"
     """MLflow experiment name."""
     enabled: bool = True
     """Log the run to MLflow at all."""
-    tags: tuple[tuple[str, str], ...] = ()
+    tags: dict[str, str] = field(default_factory=dict)
     """Extra MLflow tags of the run (an experiment overlay sets ``experiment: exp3``)."""
     figures: bool = True
     """Draw and log the run's figures (a sweep of hundreds of runs may skip them: the
     report redraws them from the artifacts, and they cost more than the training)."""
-    series_every: int = 1
+    series_every: int = ranged(1, 1)
     """Log every k-th episode of the per-episode series (the artifacts keep every episode)."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.uri:
+            raise ConfigError("tracking.uri", self.uri, "allowed: an MLflow tracking URI")
+        if not self.experiment:
+            raise ConfigError("tracking.experiment", self.experiment, "allowed: a non-empty name")
+        self.tags = {str(k): str(v) for k, v in (self.tags or {}).items()}
 
-@dataclass(frozen=True)
-class Settings:
-    env: EnvSettings = EnvSettings()
-    modality: ModalitySettings = ModalitySettings()
-    discretizer: DiscretizerSettings = DiscretizerSettings()
-    agent: AgentSettings = AgentSettings()
-    run: RunSettings = RunSettings()
-    engine: str = "auto"
-    """Which engine runs the loop: 'fast' (the compiled kernel), 'gym' (the reference, around the
-    Gymnasium object) or 'auto' (fast when :func:`fast_engine_unsupported` finds nothing, else gym)."""
-    tracking: TrackingSettings = TrackingSettings()
+
+@dataclass
+class Settings(_Section):
+    """One training run, checked. ``seeds`` belongs to the experiment overlays' sweeps."""
+
+    env: EnvSettings = field(default_factory=EnvSettings)
+    modality: ModalitySettings = field(default_factory=ModalitySettings)
+    discretizer: DiscretizerSettings = field(default_factory=DiscretizerSettings)
+    agent: AgentSettings = field(default_factory=AgentSettings)
+    run: RunSettings = field(default_factory=RunSettings)
+    engine: Engine = Engine.fast
+    """'fast' (the compiled kernel) or 'gym' (the reference loop around the Gymnasium object)."""
+    tracking: TrackingSettings = field(default_factory=TrackingSettings)
+    seeds: Optional[int] = ranged(None, 1)  # noqa: UP045 -- OmegaConf 2.3 reads Optional, not int | None
+    """Seeds per configuration, set by an experiment overlay only (its sweep runs run.seed over
+    range(0, seeds)); null elsewhere."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        channels = self.modality.channels
+        bins = self.discretizer.bins
+        if isinstance(bins, (list, tuple)):
+            if len(bins) != len(channels):
+                raise ConfigError("discretizer.bins", bins, f"allowed: one int, or one per channel ({len(channels)})")
+            values = tuple(bins)
+        else:
+            values = (bins,) * len(channels)
+        if any(isinstance(b, bool) or not isinstance(b, int) or b < 1 for b in values):
+            raise ConfigError("discretizer.bins", bins, "allowed: an integer >= 1, or a list of one per channel")
+        self.discretizer.bins = values
+        if self.n_states * 3 >= 2**63:  # state indices and the init hash's (state, action) are 64-bit
+            raise ConfigError(
+                "discretizer.bins",
+                list(values),
+                f"{self.n_states} cells overflow a 64-bit state index; allowed: fewer bins",
+            )
+        a = self.agent
+        if a.table == TableKind.dense and dense_bytes(self.n_states) > a.max_table_mb * 2**20:
+            need = dense_bytes(self.n_states) / 2**20
+            raise ConfigError(
+                "agent.table",
+                "dense",
+                f"a dense table of {self.n_states} states needs {need:.0f} MB > agent.max_table_mb={a.max_table_mb:g}; "
+                "allowed: sparse, auto, or a larger agent.max_table_mb",
+            )
 
     def channel_bounds(self):
         """Low and high bound of each channel: the bounds mode, then the modality's overrides."""
@@ -165,27 +403,24 @@ class Settings:
 
     @property
     def n_states(self) -> int:
-        n = 1
-        for b in self.discretizer.bins:
-            n *= b
-        return n
+        return math.prod(self.discretizer.bins)
 
     @property
     def dense_table(self) -> bool:
         """Whether the Q-table is dense (decided from ``agent.table`` and the budget)."""
-        if self.agent.table == "auto":
+        if self.agent.table == TableKind.auto:
             return dense_bytes(self.n_states) <= self.agent.max_table_mb * 2**20
-        return self.agent.table == "dense"
+        return self.agent.table == TableKind.dense
 
     def to_dict(self) -> dict:
-        """Plain nested dict (lists for tuples), the form logged and written as config.yaml."""
-        d = _plain(asdict(self))
-        d["modality"]["bounds"] = {n: [lo, hi] for n, lo, hi in self.modality.bounds}
-        d["tracking"]["tags"] = dict(self.tracking.tags)
-        return d
+        """Plain nested dict (lists for tuples, strings for choices): what is logged and written
+        as config.yaml, and what :func:`settings_from_dict` reads back."""
+        return _plain(asdict(self))
 
 
 def _plain(obj):
+    if isinstance(obj, Enum):
+        return obj.value
     if isinstance(obj, dict):
         return {k: _plain(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -198,210 +433,94 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict):
+        if isinstance(v, dict) and v:
             out.update(flatten(v, key + "."))
         else:
             out[key] = v
     return out
 
 
-# --- validation -----------------------------------------------------------------------
+# --- from a config to Settings ----------------------------------------------------------------
+
+SCHEMA_GROUP = "schema"
+"""Hydra's config group of the schemas: ``conf/config.yaml`` chooses ``schema: run`` first,
+and the study command's root overrides it with ``schema: study``."""
 
 
-def _section(d: Any, name: str, cls) -> dict:
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise ConfigError(name, d, f"expected a mapping with keys {', '.join(f.name for f in fields(cls))}")
-    allowed = [f.name for f in fields(cls)]
-    for k in d:
-        if k not in allowed:
-            raise ConfigError(
-                f"{name}.{k}", d[k], f"unknown config key; allowed keys in '{name}': {', '.join(allowed)}"
-            )
-    return d
+@dataclass
+class _WithStudy(Settings):
+    """The study command's root: a run's settings plus its ``study`` section (checked by mcq.study)."""
+
+    study: Any = None
 
 
-def _number(key, value, lo=None, hi=None, lo_open=False, hi_open=False, what="") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(key, value, f"allowed: a finite number{what}")
-    ok = True
-    if lo is not None:
-        ok &= value > lo if lo_open else value >= lo
-    if hi is not None:
-        ok &= value < hi if hi_open else value <= hi
-    if not ok:
-        raise ConfigError(key, value, f"allowed: {what.strip(' ,') or 'in range'}")
-    return float(value)
+def register_configs() -> None:
+    """Register the schemas in Hydra's ConfigStore (idempotent), before Hydra composes."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(group=SCHEMA_GROUP, name="run", node=Settings, package="_global_")
+    cs.store(group=SCHEMA_GROUP, name="study", node=_WithStudy, package="_global_")
 
 
-def _integer(key, value, minimum=None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(key, value, "allowed: an integer" + (f" >= {minimum}" if minimum is not None else ""))
-    if minimum is not None and value < minimum:
-        raise ConfigError(key, value, f"allowed: an integer >= {minimum}")
-    return int(value)
+def settings_from_config(cfg) -> Settings:
+    """A composed config (DictConfig or plain dict) as :class:`Settings`, through OmegaConf.
 
-
-def _choice(key, value, options) -> str:
-    if value not in options:
-        raise ConfigError(key, value, f"allowed: {', '.join(options)}")
-    return value
-
-
-def fast_engine_unsupported(s: Settings) -> str | None:
-    """Why the fast engine cannot run ``s`` (one line naming the key and value), or None.
-
-    The kernel reproduces MountainCar-v0's dynamics and nothing else; every channel, grid,
-    table kind and run option is supported.
+    A config Hydra composed on the schema is already typed (OmegaConf refused unknown keys
+    and mistyped values while composing); a plain dict is merged into the schema first.
+    ``OmegaConf.to_object`` then builds the dataclasses, running every ``__post_init__``.
+    Keys the schema lacks (``+agent.beta=1`` forces one past Hydra's struct check) and
+    OmegaConf's errors become a :class:`ConfigError`.
     """
-    if s.env.id not in FAST_ENV_IDS:
-        return f"the fast engine cannot run env.id={s.env.id}, only {', '.join(FAST_ENV_IDS)}"
-    return None
+    from omegaconf import DictConfig, OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from mcq.config_errors import from_omegaconf
+
+    try:
+        if isinstance(cfg, DictConfig) and issubclass(OmegaConf.get_type(cfg) or dict, Settings):
+            typed = cfg
+        else:
+            plain = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
+            typed = OmegaConf.merge(_schema(), {k: v for k, v in plain.items() if k != "hydra"})
+        _refuse_unknown(typed, OmegaConf.get_type(typed), "")
+        return OmegaConf.to_object(typed)
+    except OmegaConfBaseException as exc:
+        raise from_omegaconf(exc, OmegaConf.to_container(cfg) if isinstance(cfg, DictConfig) else cfg) from None
+
+
+_SCHEMA: list = []
+
+
+def _schema():
+    """The schema as an OmegaConf config, built once (building it costs tens of milliseconds)."""
+    from omegaconf import OmegaConf
+
+    if not _SCHEMA:
+        _SCHEMA.append(OmegaConf.structured(Settings))
+    return _SCHEMA[0]
+
+
+def _refuse_unknown(node, cls, prefix: str) -> None:
+    """Raise for a key that is no field of the section's dataclass (checked per section)."""
+    from dataclasses import is_dataclass
+
+    from omegaconf import DictConfig
+
+    names = {f.name: f for f in fields(cls)}
+    for key in node.keys():
+        if key == "hydra" and not prefix:
+            continue
+        if key not in names:
+            from mcq.config_errors import unknown_key
+
+            raise unknown_key(cls, f"{prefix}{key}", node[key])
+        sub = node._get_node(key)
+        hint = cls.__dataclass_fields__[key].default_factory
+        if isinstance(sub, DictConfig) and is_dataclass(hint):
+            _refuse_unknown(sub, hint, f"{prefix}{key}.")
 
 
 def settings_from_dict(cfg: dict) -> Settings:
-    """Validate a resolved config dict and return :class:`Settings` (raises :class:`ConfigError`)."""
-    top = {f.name for f in fields(Settings)} | set(OVERLAY_KEYS)
-    for k in cfg:
-        if k not in top:
-            raise ConfigError(k, cfg[k], f"unknown config key; allowed top-level keys: {', '.join(sorted(top))}")
-    if "seeds" in cfg:
-        _integer("seeds", cfg["seeds"], 1)
-
-    e = _section(cfg.get("env"), "env", EnvSettings)
-    env = EnvSettings(
-        id=_choice("env.id", e.get("id", "MountainCar-v0"), ("MountainCar-v0",)),
-        max_episode_steps=_integer("env.max_episode_steps", e.get("max_episode_steps", 200), 1),
-    )
-
-    m = _section(cfg.get("modality"), "modality", ModalitySettings)
-    name = m.get("name", "fm0")
-    if not isinstance(name, str) or not name:
-        raise ConfigError("modality.name", name, f"allowed: {', '.join(MODALITIES)} or a label")
-    channels = m.get("channels", MODALITIES.get(name))
-    if channels is None:
-        raise ConfigError("modality.name", name, f"allowed: {', '.join(MODALITIES)} (or give modality.channels)")
-    if isinstance(channels, str) or not isinstance(channels, (list, tuple)) or len(channels) == 0:
-        raise ConfigError("modality.channels", channels, f"allowed: a non-empty list of {', '.join(CHANNELS)}")
-    for c in channels:
-        if c not in CHANNELS:
-            raise ConfigError("modality.channels", channels, f"unknown channel {c!r}; allowed: {', '.join(CHANNELS)}")
-    if len(set(channels)) != len(channels):
-        raise ConfigError("modality.channels", channels, "allowed: each channel at most once")
-    overrides = m.get("bounds") or {}
-    if not isinstance(overrides, dict):
-        raise ConfigError("modality.bounds", overrides, "allowed: a mapping channel -> [low, high]")
-    bounds = []
-    for c, lh in overrides.items():
-        if c not in channels:
-            raise ConfigError(
-                f"modality.bounds.{c}", lh, f"allowed: bounds only for this modality's channels ({', '.join(channels)})"
-            )
-        if not isinstance(lh, (list, tuple)) or len(lh) != 2:
-            raise ConfigError(f"modality.bounds.{c}", lh, "allowed: [low, high] with low < high")
-        lo = _number(f"modality.bounds.{c}", lh[0])
-        hi = _number(f"modality.bounds.{c}", lh[1])
-        if not lo < hi:
-            raise ConfigError(f"modality.bounds.{c}", lh, "allowed: [low, high] with low < high")
-        bounds.append((c, lo, hi))
-    modality = ModalitySettings(name=name, channels=tuple(channels), bounds=tuple(bounds))
-
-    dz = _section(cfg.get("discretizer"), "discretizer", DiscretizerSettings)
-    _choice("discretizer.name", dz.get("name", "uniform"), ("uniform",))
-    bins = dz.get("bins", 10)
-    if isinstance(bins, (list, tuple)):
-        if len(bins) != len(channels):
-            raise ConfigError("discretizer.bins", bins, f"allowed: one int, or one per channel ({len(channels)})")
-        bins_t = tuple(_integer("discretizer.bins", b, 1) for b in bins)
-    else:
-        bins_t = (_integer("discretizer.bins", bins, 1),) * len(channels)
-    discretizer = DiscretizerSettings(
-        bins=bins_t, bounds=_choice("discretizer.bounds", dz.get("bounds", "physical"), tuple(BOUNDS_MODES))
-    )
-
-    a = _section(cfg.get("agent"), "agent", AgentSettings)
-    _choice("agent.name", a.get("name", "q_learning"), ("q_learning",))
-    epsilon = _number("agent.epsilon", a.get("epsilon", 0.95), 0, 1, what=", 0 <= epsilon <= 1")
-    q_init = a.get("q_init", [0.0, 2.0])
-    if not isinstance(q_init, (list, tuple)) or len(q_init) != 2:
-        raise ConfigError("agent.q_init", q_init, "allowed: [low, high] with low <= high")
-    q_lo = _number("agent.q_init", q_init[0])
-    q_hi = _number("agent.q_init", q_init[1])
-    if q_hi < q_lo:
-        raise ConfigError("agent.q_init", q_init, "allowed: [low, high] with low <= high")
-    agent = AgentSettings(
-        alpha=_number("agent.alpha", a.get("alpha", 0.1), 0, 1, lo_open=True, what=", 0 < alpha <= 1"),
-        gamma=_number("agent.gamma", a.get("gamma", 0.95), 0, 1, what=", 0 <= gamma <= 1"),
-        epsilon=epsilon,
-        epsilon_decay=_number(
-            "agent.epsilon_decay", a.get("epsilon_decay", 0.35), 0, 1, lo_open=True, what=", 0 < epsilon_decay <= 1"
-        ),
-        epsilon_min=_number(
-            "agent.epsilon_min", a.get("epsilon_min", 0.0), 0, epsilon, what=", 0 <= epsilon_min <= epsilon"
-        ),
-        q_init=(q_lo, q_hi),
-        goal_reward=_number("agent.goal_reward", a.get("goal_reward", 0.0)),
-        max_table_mb=_number("agent.max_table_mb", a.get("max_table_mb", 256.0), 0, None, lo_open=True, what=", > 0"),
-        table=_choice("agent.table", a.get("table", "auto"), TABLE_KINDS),
-    )
-
-    r = _section(cfg.get("run"), "run", RunSettings)
-    snaps = r.get("snapshot_episodes", [400, 800, 1200])
-    if not isinstance(snaps, (list, tuple)):
-        raise ConfigError("run.snapshot_episodes", snaps, "allowed: a list of episode numbers >= 1")
-    run = RunSettings(
-        seed=_integer("run.seed", r.get("seed", 0), 0),
-        max_episodes=_integer("run.max_episodes", r.get("max_episodes", 10000), 1),
-        wins_to_solve=_integer("run.wins_to_solve", r.get("wins_to_solve", 10), 1),
-        stats_every=_integer("run.stats_every", r.get("stats_every", 100), 1),
-        record_every=_integer("run.record_every", r.get("record_every", 25), 1),
-        snapshot_episodes=tuple(sorted({_integer("run.snapshot_episodes", s, 1) for s in snaps})),
-    )
-
-    engine = _choice("engine", cfg.get("engine", "auto"), ENGINES)
-
-    t = _section(cfg.get("tracking"), "tracking", TrackingSettings)
-    uri = t.get("uri", "sqlite:///mlflow.db")
-    if not isinstance(uri, str) or not uri:
-        raise ConfigError("tracking.uri", uri, "allowed: an MLflow tracking URI")
-    experiment = t.get("experiment", "mcq")
-    if not isinstance(experiment, str) or not experiment:
-        raise ConfigError("tracking.experiment", experiment, "allowed: a non-empty name")
-    enabled = t.get("enabled", True)
-    if not isinstance(enabled, bool):
-        raise ConfigError("tracking.enabled", enabled, "allowed: true, false")
-    tags = t.get("tags") or {}
-    if not isinstance(tags, dict):
-        raise ConfigError("tracking.tags", tags, "allowed: a mapping of tag name -> value")
-    figures = t.get("figures", True)
-    if not isinstance(figures, bool):
-        raise ConfigError("tracking.figures", figures, "allowed: true, false")
-    tracking = TrackingSettings(
-        uri=uri,
-        experiment=experiment,
-        enabled=enabled,
-        tags=tuple((str(k), str(v)) for k, v in tags.items()),
-        figures=figures,
-        series_every=_integer("tracking.series_every", t.get("series_every", 1), 1),
-    )
-
-    settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
-    if settings.n_states * 3 >= 2**63:  # state indices and the init hash's (state, action) are 64-bit
-        raise ConfigError(
-            "discretizer.bins",
-            list(bins_t),
-            f"{settings.n_states} cells overflow a 64-bit state index; allowed: fewer bins",
-        )
-    if engine == "fast" and (reason := fast_engine_unsupported(settings)) is not None:
-        raise ConfigError("engine", engine, f"{reason}; allowed: gym, auto")
-    if agent.table == "dense" and dense_bytes(settings.n_states) > agent.max_table_mb * 2**20:
-        need = dense_bytes(settings.n_states) / 2**20
-        raise ConfigError(
-            "agent.table",
-            "dense",
-            f"a dense table of {settings.n_states} states needs {need:.0f} MB "
-            f"> agent.max_table_mb={agent.max_table_mb:g}; "
-            "allowed: sparse, auto, or a larger agent.max_table_mb",
-        )
-    return settings
+    """Validate a plain config dict (any subset of the keys; the rest default) as :class:`Settings`."""
+    return settings_from_config(cfg)

@@ -9,30 +9,20 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from mcq.result import RunResult
-from mcq.settings import Settings, fast_engine_unsupported
+from mcq.settings import Engine, Settings
 
-__all__ = ["engine_for", "train"]
-
-
-def engine_for(settings: Settings) -> str:
-    """The engine that will run ``settings``: 'auto' resolves to 'fast' when it can, else 'gym'."""
-    if settings.engine == "auto":
-        return "gym" if fast_engine_unsupported(settings) else "fast"
-    return settings.engine
+__all__ = ["train"]
 
 
 def train(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run the engine :func:`engine_for` names; ``progress(episode)`` reports advance.
+    """Run the engine ``settings.engine`` names; ``progress(episode)`` reports advance.
 
-    ``result.engine`` says which engine ran.
+    Both engines give the same result, bit for bit; ``result.engine`` says which one ran.
     """
-    engine = engine_for(settings)
-    if engine == "fast":
+    if settings.engine == Engine.fast:
         from mcq.fast_engine import run_fast
 
         return run_fast(settings, progress)
-    if engine == "gym":
-        from mcq.gym_engine import run_gym
+    from mcq.gym_engine import run_gym
 
-        return run_gym(settings, progress)
-    raise ValueError(f"engine={settings.engine!r} is not allowed")
+    return run_gym(settings, progress)

@@ -72,6 +72,6 @@ def test_modality_label_names_custom_lists_by_channels():
 
 def test_wrapper_space_includes_the_modality_overrides():
     """fm4_paper squeezes v into x's bounds; the wrapper's declared space must say so."""
-    env = FeedbackChannels(gym.make("MountainCar-v0"), ["x", "v"], "physical", (("v", -1.2, 0.6),))
+    env = FeedbackChannels(gym.make("MountainCar-v0"), ["x", "v"], "physical", {"v": [-1.2, 0.6]})
     assert env.observation_space.low.tolist() == [-1.2, -1.2]
     assert env.observation_space.high.tolist() == [0.6, 0.6]

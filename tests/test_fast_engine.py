@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import mcq.fast_engine
-from mcq.settings import ConfigError, EnvSettings, Settings, fast_engine_unsupported, settings_from_dict
-from mcq.training import engine_for, train
+from mcq.settings import ConfigError, Engine, settings_from_dict
+from mcq.training import train
 
 
 def _fast(compose, *overrides):
@@ -27,31 +27,25 @@ def _same(a, b) -> bool:
     )
 
 
-def test_auto_is_the_default_and_runs_the_fast_engine(compose):
+def test_fast_is_the_default_engine_and_gym_the_reference(compose):
     settings = settings_from_dict(compose("tracking.enabled=false", "run.max_episodes=3"))
-    assert settings.engine == "auto" and engine_for(settings) == "fast"
-    assert train(settings).engine == "fast"
-    assert engine_for(dataclasses.replace(settings, engine="gym")) == "gym"
+    assert settings.engine == "fast" and train(settings).engine == "fast"
+    assert train(dataclasses.replace(settings, engine=Engine.gym)).engine == "gym"
 
 
-def test_unsupported_config_is_named_and_auto_falls_back_to_gym():
-    other = dataclasses.replace(Settings(), env=EnvSettings(id="Acrobot-v1"))
-    reason = fast_engine_unsupported(other)
-    assert reason is not None and "env.id=Acrobot-v1" in reason and "MountainCar-v0" in reason
-    assert fast_engine_unsupported(Settings()) is None
-    assert engine_for(other) == "gym"
+def test_auto_is_gone_and_its_refusal_names_the_engines(compose):
+    """Both engines run every config, so 'auto' could never fall back; it is refused, not ignored."""
     with pytest.raises(ConfigError) as err:
-        train(dataclasses.replace(other, engine="fast"))  # never a silent fall back
-    message = str(err.value)
-    assert "\n" not in message and message.startswith("engine=fast is not allowed") and "env.id=Acrobot-v1" in message
+        settings_from_dict(compose("engine=auto"))
+    assert str(err.value) == "engine=auto is not allowed; allowed: fast, gym"
 
 
 def test_bad_input_gives_the_same_error_on_either_engine(compose):
-    for engine in ("gym", "fast", "auto"):
+    for engine in ("gym", "fast"):
         with pytest.raises(ConfigError) as err:
             settings_from_dict(compose(f"engine={engine}", "agent.alpha=0"))
         assert str(err.value) == "agent.alpha=0 is not allowed; allowed: 0 < alpha <= 1"
-    with pytest.raises(ConfigError, match="engine=turbo is not allowed; allowed: auto, fast, gym"):
+    with pytest.raises(ConfigError, match="engine=turbo is not allowed; allowed: fast, gym"):
         settings_from_dict(compose("engine=turbo"))
 
 
@@ -106,7 +100,7 @@ def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
         compose(f"tracking.uri={mlflow_uri}", "run.max_episodes=5"), show_progress=False, echo=lambda *_: None
     )
     run = MlflowClient(tracking_uri=mlflow_uri).get_run(run_id)
-    assert result.engine == "fast" and run.data.tags["engine"] == "fast" and run.data.params["engine"] == "auto"
+    assert result.engine == "fast" and run.data.tags["engine"] == "fast" and run.data.params["engine"] == "fast"
 
 
 def test_kernel_cache_is_dropped_when_a_core_module_changes(tmp_path):

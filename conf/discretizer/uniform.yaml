@@ -1,4 +1,3 @@
 # Uniform grid, as gymnasium.wrappers.DiscretizeObservation defines it; out-of-bound values clip.
+# bins (10 per channel) and bounds (physical) default in the schema (DiscretizerSettings).
 name: uniform
-bins: 10          # one int for every channel, or a list with one per channel
-bounds: physical  # physical: env bounds and the tightest one-step bounds for dx, dv; paper: the paper code's doubled deltas

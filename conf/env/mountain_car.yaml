@@ -1,3 +1,2 @@
-# Gymnasium's MountainCar-v0 with its own 200-step time limit.
+# Gymnasium's MountainCar-v0 with its own 200-step time limit (the schema's defaults, EnvSettings).
 id: MountainCar-v0
-max_episode_steps: 200

@@ -1,4 +1,3 @@
 # FM2: adds the change since the previous step.
 name: fm2
 channels: [x, v, dx, dv]
-bounds: {}

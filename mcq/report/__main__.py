@@ -1,99 +1,75 @@
 """``python -m mcq.report experiment=exp3``: the report of an experiment's logged runs.
 
-Arguments are ``key=value`` like the training command's overrides:
-
-- ``experiment``: the tag value the runs carry (exp1, exp2, exp3 or any overlay's tag);
-- ``study``: instead of ``experiment``, an Optuna study's name (e.g. ``tuned-fm3``);
-- ``tracking.uri``: the MLflow store (default as for runs: ``$MLFLOW_TRACKING_URI`` or
-  ``sqlite:///mlflow.db`` in the current folder);
-- ``tracking.experiment``: the MLflow experiment the report's own run goes to (``mcq``);
-- ``out``: the folder to write (``reports/<experiment>`` or ``reports/study-<name>``);
-- ``seed``: the seed of the run drawn in Figs. 2-3 (default: the smallest);
-- ``log``: log the report to MLflow as well (``true``).
-
-Bad input prints one line naming the key, the value and what is allowed, and exits with 2.
+A Hydra app on the shared entry path (:mod:`mcq.entry`): its keys are declared in
+:mod:`mcq.report.settings`; ``--help`` lists them. Bad input prints one line naming the key,
+the value and what is allowed, and exits with 2.
 """
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
-EXIT_BAD_INPUT = 2
-KEYS = ("experiment", "study", "tracking.uri", "tracking.experiment", "out", "seed", "log")
+from mcq.entry import CONF_DIR, App, run
+from mcq.report.settings import ReportSettings, register_report_schema
 
-__all__ = ["main", "parse_args", "KEYS"]
-
-
-def parse_args(argv: list[str]):
-    from mcq.report.build import ReportError
-
-    args = {
-        "tracking.uri": os.environ.get("MLFLOW_TRACKING_URI", "sqlite:///mlflow.db"),
-        "tracking.experiment": "mcq",
-        "log": "true",
-    }
-    for a in argv:
-        key, eq, value = a.partition("=")
-        if not eq:
-            raise ReportError("argument", a, f"allowed: key=value with key one of {', '.join(KEYS)}")
-        if key not in KEYS:
-            raise ReportError(key, value, f"unknown key; allowed: {', '.join(KEYS)}")
-        if not value:
-            raise ReportError(key, value, "allowed: a non-empty value")
-        args[key] = value
-    if ("experiment" in args) == ("study" in args):
-        given = args.get("experiment", "(missing)")
-        raise ReportError(
-            "experiment",
-            given,
-            "allowed: exactly one of experiment=<tag of logged runs, e.g. exp3> or study=<Optuna study name>",
-        )
-    if "seed" in args:
-        try:
-            args["seed"] = int(args["seed"])
-        except ValueError:
-            raise ReportError("seed", args["seed"], "allowed: an integer run seed") from None
-    if args["log"] not in ("true", "false"):
-        raise ReportError("log", args["log"], "allowed: true, false")
-    args["log"] = args["log"] == "true"
-    name = args["experiment"] if "experiment" in args else f"study-{args['study']}"
-    args.setdefault("out", str(Path("reports") / name))
-    return args
+__all__ = ["main", "validate", "APP"]
 
 
-def main(argv: list[str] | None = None) -> int:
+def validate(cfg) -> ReportSettings:
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from mcq.config_errors import from_omegaconf, unknown_key
+
+    for key in cfg:  # +key=value passes Hydra's struct check; the schema has no such key
+        if key not in ReportSettings.__dataclass_fields__ and key != "hydra":
+            raise unknown_key(ReportSettings, key, cfg[key])
+    try:
+        return OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as exc:
+        raise from_omegaconf(exc, OmegaConf.to_container(cfg)) from None
+
+
+def report(s: ReportSettings) -> int:
+    from mcq.entry import EXIT_BAD_INPUT, fail
     from mcq.report.build import ReportError, build_report
     from mcq.report.publish import log_report
     from mcq.report.runs import RunStore
     from mcq.report.study_report import build_study_report
     from mcq.report.tuned import tuned_section
 
-    argv = list(sys.argv[1:] if argv is None else argv)
+    uri = s.tracking.uri
     try:
-        args = parse_args(argv)
-        with RunStore(args["tracking.uri"]) as store:
+        with RunStore(uri) as store:
             tuned = tuned_section(store)
             echo = lambda m: print(f"mcq.report: {m}")  # noqa: E731
-            if "study" in args:
-                report = build_study_report(store, args["study"], Path(args["out"]), tuned=tuned, log=echo)
+            if s.study is not None:
+                result = build_study_report(store, s.study, Path(s.out), tuned=tuned, log=echo)
             else:
-                report = build_report(
-                    store, args["experiment"], Path(args["out"]), seed=args.get("seed"), tuned=tuned, log=echo
-                )
+                result = build_report(store, s.experiment, Path(s.out), seed=s.seed, tuned=tuned, log=echo)
     except ReportError as exc:
-        print(f"mcq.report: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    for c in report.claims:
+        return fail("mcq.report", exc, EXIT_BAD_INPUT)
+    for c in result.claims:
         print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
-    if args["log"]:
-        rid = log_report(args["tracking.uri"], args["tracking.experiment"], report, Path(args["out"]))
-        print(
-            f"mcq.report: logged as MLflow run {rid} in experiment '{args['tracking.experiment']}' "
-            f"at {args['tracking.uri']}"
-        )
+    if s.log:
+        rid = log_report(uri, s.tracking.experiment, result, Path(s.out))
+        print(f"mcq.report: logged as MLflow run {rid} in experiment '{s.tracking.experiment}' at {uri}")
     return 0
+
+
+APP = App(
+    prog="mcq.report",
+    config_name="report_config",
+    validate=validate,
+    job=report,
+    conf_dir=CONF_DIR / "report",
+    register=register_report_schema,
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(APP, argv)
 
 
 if __name__ == "__main__":

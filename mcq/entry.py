@@ -1,0 +1,120 @@
+"""The one entry path of mcq's three commands: ``mcq``, ``mcq.study`` and ``mcq.report``.
+
+Each command is a Hydra app (its config in ``conf/``, its ``--help`` from Hydra's help
+template in ``conf/hydra/help/``), described by an :class:`App`. :func:`run` gives them the
+same behaviour at the edges: the command line is composed and checked before Hydra runs
+anything (a sweep's every job is checked by :class:`mcq.sweeper.CheckedSweeper`), bad input
+is one line ``<prog>: error: <key>=<value> is not allowed; <what is allowed>`` with exit
+code 2, and an interrupt exits with 130 without a traceback.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["CONF_DIR", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "App", "run", "fail"]
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+"""The Hydra config folder at the top of the checkout (mcq is installed editable)."""
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class App:
+    """One command: its name, its root config, and what its job does with the config."""
+
+    prog: str
+    """The name errors are prefixed with (``mcq``, ``mcq.study``, ``mcq.report``)."""
+    config_name: str
+    """Its root config in :attr:`conf_dir`."""
+    validate: Callable[[Any], Any]
+    """Composed config -> checked settings; raises :class:`~mcq.settings.ConfigError`."""
+    job: Callable[[Any], Any]
+    """Checked settings -> the job's result (an int is the exit code of a single run)."""
+    multirun: bool = False
+    """Whether ``-m`` sweeps are allowed."""
+    overlays: tuple[str, ...] = ()
+    """Config groups of ``# @package _global_`` overlays that define a sweep (need ``-m +``)."""
+    interrupted: str = "interrupted"
+    """What an interrupt prints after ``<prog>: ``."""
+    conf_dir: Path = CONF_DIR
+    """The config folder the command composes from."""
+    register: Callable[[], None] | None = None
+    """Registers the command's own schema in Hydra's ConfigStore (the run's is always there)."""
+
+
+def fail(prog: str, exc: BaseException, code: int = EXIT_BAD_INPUT) -> int:
+    """Print ``exc`` as ``<prog>: error: ...`` on one line; returns ``code``."""
+    text = " ".join(str(exc).split("\n"))
+    print(f"{prog}: error: {text}", file=sys.stderr)
+    return code
+
+
+def run(app: App, argv: list[str] | None = None) -> int:
+    """Run ``app`` on ``argv`` (default: the process's arguments); returns the exit code."""
+    entry_point = argv is None  # called as the process's command, which ends right after
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _run(app, argv)
+    except KeyboardInterrupt:
+        print(f"{app.prog}: {app.interrupted}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if entry_point:
+            # Spare the interpreter's final garbage collection a walk over MLflow's and
+            # matplotlib's objects (about a second of every run); the process exits next.
+            gc.freeze()
+
+
+def _run(app: App, argv: list[str]) -> int:
+    from hydra._internal.utils import get_args_parser
+
+    from mcq.config_check import check_command_line
+    from mcq.settings import ConfigError, register_configs
+
+    register_configs()
+    if app.register is not None:
+        app.register()
+    try:
+        args = get_args_parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    informational = args.help or args.hydra_help or args.info or args.cfg or args.shell_completion
+    if args.multirun and not app.multirun:
+        return fail(app.prog, ConfigError("-m", None, "this command runs one job; allowed: key=value overrides"))
+    if not informational:
+        try:
+            check_command_line(
+                app.conf_dir, app.config_name, list(args.overrides), app.validate, args.multirun, app.overlays
+            )
+        except ConfigError as exc:
+            return fail(app.prog, exc)
+    outcome: dict[str, Any] = {}
+    _hydra_main(app, argv, outcome)
+    result = outcome.get("result")
+    return result if isinstance(result, int) and not args.multirun else 0
+
+
+def _hydra_main(app: App, argv: list[str], outcome: dict) -> None:
+    import hydra
+
+    from mcq.settings import ConfigError
+
+    @hydra.main(config_path=str(app.conf_dir), config_name=app.config_name, version_base="1.3")
+    def _job(cfg):
+        try:
+            checked = app.validate(cfg)
+        except ConfigError as exc:
+            sys.exit(fail(app.prog, exc))
+        outcome["result"] = app.job(checked)
+        return outcome["result"]
+
+    sys.argv = [app.prog, *argv]
+    _job()
