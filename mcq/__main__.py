@@ -2,13 +2,6 @@
 
 import sys
 
-from mcq.signals import run_command
+from mcq.cli import main
 
-
-def _main() -> int:
-    from mcq.cli import main
-
-    return main()
-
-
-sys.exit(run_command(_main, "mcq"))
+sys.exit(main())

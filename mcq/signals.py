@@ -32,7 +32,8 @@ __all__ = [
     "exit_code",
     "signal_name",
     "interrupted",
-    "run_command",
+    "exit_now",
+    "EXIT_CODES",
     "deferred",
     "run_interruptibly",
 ]
@@ -41,6 +42,9 @@ _T = TypeVar("_T")
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 """The signals that end a run as KILLED."""
+
+EXIT_CODES = tuple(128 + s for s in HANDLED)
+"""The exit codes of a command ended by one of them (130, 143)."""
 
 JOIN_POLL_SECONDS = 0.05
 """How often the main thread wakes while it waits for a worker (a signal wakes it anyway)."""
@@ -92,26 +96,14 @@ def interrupted(exc: BaseException, prog: str) -> int:
     return exit_code(exc)
 
 
-def run_command(main: Callable[[], int], prog: str) -> int:
-    """Run a command's ``main`` with the signals installed first, so that even its imports are covered.
+def exit_now(code: int) -> None:
+    """End the process at once with ``code`` (``os._exit``), once the logs and streams are flushed.
 
-    After an interrupt the process ends right away (``os._exit``, once the logs and streams are
-    flushed): its runs are already ended, and the interpreter's shutdown would otherwise join
-    threads (a compiled worker finishing its chunk), run the libraries' exit handlers and
-    restore the default SIGINT action, where a second Ctrl-C would print a traceback or end
-    the process by the signal instead of with exit code 130.
+    For a command ended by a signal: its runs are already ended, and the interpreter's
+    shutdown would otherwise join threads (a compiled worker finishing its chunk), run the
+    libraries' exit handlers and restore the default SIGINT action, where a second Ctrl-C
+    would print a traceback or end the process by the signal instead of with its exit code.
     """
-    install()
-    try:
-        code = main()
-    except KeyboardInterrupt as exc:
-        code = interrupted(exc, prog)
-    if code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
-        _exit_now(code)
-    return code
-
-
-def _exit_now(code: int) -> None:
     import logging
     import os
 

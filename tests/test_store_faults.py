@@ -77,12 +77,16 @@ def test_the_report_says_one_line_for_a_store_that_does_not_exist(tmp_path, monk
     from mcq.report.__main__ import main
 
     monkeypatch.chdir(tmp_path)
-    assert main(["experiment=exp3", "tracking.uri=sqlite:///nothing-here.db"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and err.startswith("mcq.report: error: tracking.uri=sqlite:///nothing-here.db: ")
-    assert "there is no MLflow store" in err and not (tmp_path / "nothing-here.db").exists()
-    assert main(["experiment=exp3", "tracking.uri=foo://bar"]) == 2
-    assert "unsupported scheme 'foo'" in capsys.readouterr().err
+    for uri, code, fragment in (
+        ("sqlite:///nothing-here.db", 2, "there is no MLflow store"),
+        ("foo://bar", 2, "unsupported scheme 'foo'"),
+    ):
+        with pytest.raises(SystemExit) as info:  # Hydra's job ends the command
+            main(["experiment=exp3", f"tracking.uri={uri}"])
+        err = capsys.readouterr().err.strip()
+        assert info.value.code == code and err.count("\n") == 0, err
+        assert err.startswith(f"mcq.report: error: tracking.uri={uri}: ") and fragment in err
+    assert not (tmp_path / "nothing-here.db").exists()
 
 
 @pytest.mark.slow
