@@ -40,6 +40,8 @@ __all__ = [
     "StoreError",
     "open_store",
     "faults",
+    "describe",
+    "end_orphans",
     "process_tags",
     "sqlite_path",
     "artifact_root",
@@ -311,10 +313,15 @@ def describe(uri: str, exc: BaseException) -> StoreError:
     """The one line for a store call that failed."""
     text = _first_line(exc)
     if urlparse(uri).scheme in ("http", "https"):
+        raw = str(exc)
+        if any(s in raw for s in ("Max retries exceeded", "Connection", "timed out", "Timeout")):
+            return StoreError(
+                uri,
+                f"the tracking server does not answer ({text})",
+                "start it (mlflow server ...) or choose another tracking.uri",
+            )
         return StoreError(
-            uri,
-            f"the tracking server does not answer ({text})",
-            "start it (mlflow server ...) or choose another tracking.uri",
+            uri, f"the tracking server refused the request ({text})", "check the server's log and its access rules"
         )
     if "readonly" in text or "read-only" in text:
         return StoreError(uri, f"the store is read-only ({text})", "make it writable or choose another tracking.uri")
