@@ -97,7 +97,10 @@ def _run(app: App, argv: list[str]) -> int:
         except ConfigError as exc:
             return fail(app.prog, exc)
     outcome: dict[str, Any] = {}
-    _hydra_main(app, argv, outcome)
+    try:
+        _hydra_main(app, argv, outcome)
+    except SystemExit as exc:  # --help, or a job's bad input
+        return int(exc.code or 0)
     result = outcome.get("result")
     return result if isinstance(result, int) and not args.multirun else 0
 

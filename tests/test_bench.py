@@ -1,6 +1,10 @@
 """The benchmark command runs and prints every measurement (numbers are not asserted)."""
 
+import pytest
+
 from mcq.bench import main
+
+pytestmark = pytest.mark.slow  # starts fresh processes to time the kernel's start
 
 
 def test_quick_benchmark_prints_every_section(capsys):

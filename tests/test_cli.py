@@ -23,6 +23,7 @@ def _runs(uri):
     return [] if exp is None else client.search_runs([exp.experiment_id])
 
 
+@pytest.mark.slow
 def test_fm3_run_from_the_command_line(tmp_path):
     p = _mcq(tmp_path, "modality=fm3", "agent.alpha=0.2", "run.max_episodes=50")
     assert p.returncode == 0, p.stderr
@@ -35,6 +36,7 @@ def test_fm3_run_from_the_command_line(tmp_path):
     assert (tmp_path / "mlruns").is_dir()
 
 
+@pytest.mark.slow
 def test_multirun_logs_one_run_per_job(tmp_path):
     p = _mcq(tmp_path, "-m", "run.seed=range(0,3)", "run.max_episodes=5", "tracking.uri=sqlite:///sweep.db")
     assert p.returncode == 0, p.stderr
@@ -72,6 +74,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_logged(tmp_path, monkeypatch, 
     assert not (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args", [["agent.alpha=1.5"], ["agent.foo=1"]])
 def test_bad_input_in_a_real_process_exits_2_without_traceback(tmp_path, args):
     p = _mcq(tmp_path, *args)
@@ -98,6 +101,7 @@ def _store_status(db):
         return []
 
 
+@pytest.mark.slow
 def test_ctrl_c_ends_the_run_as_killed(tmp_path):
     import signal
     import time

@@ -143,6 +143,7 @@ def test_runs_across_sparse_table_growths_are_identical(compose):
     assert a.states_visited > 1024 and not a.q_table.dense
 
 
+@pytest.mark.slow
 def test_default_fm0_run_solves_identically(compose):
     a, b = _both(compose)  # the defaults: FM0, 10 bins, seed 0, ten wins to solve
     assert_same_run(a, b)

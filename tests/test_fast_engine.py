@@ -91,6 +91,7 @@ def test_two_threads_give_the_sequential_results(compose):
     assert all(_same(x, y) for x, y in zip(sequential, threaded))
 
 
+@pytest.mark.slow
 def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
     from mlflow.tracking import MlflowClient
 
@@ -103,6 +104,7 @@ def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
     assert result.engine == "fast" and run.data.tags["engine"] == "fast" and run.data.params["engine"] == "fast"
 
 
+@pytest.mark.slow
 def test_kernel_cache_is_dropped_when_a_core_module_changes(tmp_path):
     # numba re-checks only the cached function's own file; refresh_cache covers its callees.
     import os

@@ -40,6 +40,9 @@ EXP1 = [
 ]
 
 
+pytestmark = pytest.mark.slow  # real MLflow stores, many runs
+
+
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     """One store holding the three experiments and a tiny study (tags must keep them apart)."""

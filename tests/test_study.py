@@ -121,6 +121,7 @@ def test_bad_input_is_one_line_exit_2_before_anything_exists(tmp_path, monkeypat
     assert list(tmp_path.iterdir()) == []  # no storage, no MLflow store, nothing
 
 
+@pytest.mark.slow
 def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -180,6 +181,7 @@ def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     assert "no study 'tuned-fm2'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_resumed_study_must_measure_the_same_thing(tmp_path, capsys):
     assert main(study_args(tmp_path, "study.n_trials=1", tracking=False)) == 0
     capsys.readouterr()
@@ -193,6 +195,7 @@ def _sequence(url):
     return [(t.number, t.state.name, t.params, t.value) for t in load(url).trials]
 
 
+@pytest.mark.slow
 def test_one_worker_is_deterministic(tmp_path):
     for sub in ("a", "b"):
         (tmp_path / sub).mkdir()
@@ -201,6 +204,7 @@ def test_one_worker_is_deterministic(tmp_path):
     assert a == b and len({json.dumps(p, sort_keys=True) for _, _, p, _ in a}) == 4
 
 
+@pytest.mark.slow
 def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     # epsilon_min > epsilon is refused by the run config: a real error inside some trials.
     args = study_args(
@@ -218,6 +222,7 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     assert all("agent.epsilon_min=" in t.user_attrs["error"] for t in failed)
 
 
+@pytest.mark.slow
 def test_the_pruner_stops_poor_trials_after_their_first_seeds(tmp_path):
     # A space whose values really differ in score: run.max_episodes sets the unsolved value.
     args = study_args(

@@ -88,6 +88,7 @@ def postgres_url():
         shutil.rmtree(root, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
     # The grid study: the two commands must also split the grid, never run a point twice.
     args = study_args(

@@ -6,6 +6,7 @@ enough to be caught mid-trial by a signal, short enough to keep the suite fast.
 
 from __future__ import annotations
 
+import pytest
 from test_study_support import (
     children,
     run_command,
@@ -34,6 +35,7 @@ def _check_whole(url, mlflow_uri, n):
     return ts
 
 
+@pytest.mark.slow
 def test_two_workers_through_ctrl_c_and_a_killed_command_lose_no_trial_and_reach_n_trials(tmp_path):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -11,6 +11,8 @@ from mcq.cli import tracked_run
 from mcq.settings import settings_from_dict
 from mcq.tracking import RunTracker
 
+pytestmark = pytest.mark.slow  # real MLflow stores, many runs
+
 
 def _run(compose, uri, *overrides):
     cfg = compose(f"tracking.uri={uri}", "engine=gym", *overrides)

@@ -32,6 +32,7 @@ def test_dense_and_sparse_tables_learn_identically(compose, modality):
     assert d.q_table.equals(s.q_table)
 
 
+@pytest.mark.slow
 def test_fm0_solves_and_stops_at_ten_consecutive_wins(compose):
     r = train(_settings(compose, "run.max_episodes=1500", "run.snapshot_episodes=[100,200,5000]"))
     solve = episodes_to_solve(r.won, 10)
