@@ -55,10 +55,6 @@ class UniformGrid:
         """Flat (row-major) state index of one channel vector."""
         return int(grid_index(np.asarray(values, dtype=np.float64), self.low, self.bins, self.edges, self.scale))
 
-    def cell(self, index: int) -> np.ndarray:
-        """Per-channel bin indices of a flat state index (inverse of :meth:`index`)."""
-        return np.array(np.unravel_index(int(index), tuple(self.bins.tolist())), dtype=np.int64)
-
 
 @njit(cache=True, nogil=True)
 def grid_index(values, low, bins, edges, scale):

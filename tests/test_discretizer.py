@@ -41,7 +41,7 @@ def test_values_outside_the_bounds_clip_into_the_end_bins():
     assert grid.index([5.0, 5.0]) == 4 * 5 - 1
     assert grid.index([1.0, 1.0]) == 4 * 5 - 1  # the high bound itself is in the last bin
     assert grid.index([-1.0, 0.0]) == 0
-    assert list(grid.cell(grid.index([0.9, -3.0]))) == [3, 0]
+    assert np.unravel_index(grid.index([0.9, -3.0]), (4, 5)) == (3, 0)
 
 
 def test_rejects_bad_bins_and_bounds():

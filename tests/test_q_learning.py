@@ -1,6 +1,6 @@
 import numpy as np
 
-from mcq.exploration import epsilon_schedule, next_epsilon
+from mcq.exploration import next_epsilon
 from mcq.metrics import episodes_to_solve, summary_metrics, window_stats
 from mcq.q_learning import greedy_action, td_target, td_update
 from mcq.stop_rule import next_streak, win_streaks
@@ -33,8 +33,10 @@ def test_greedy_ties_go_to_the_lowest_action():
 def test_epsilon_decays_per_episode_to_its_floor():
     assert next_epsilon(0.95, 0.35, 0.0) == 0.95 * 0.35
     assert next_epsilon(0.01, 0.5, 0.02) == 0.02
-    sched = epsilon_schedule(0.95, 0.5, 0.1, 6)
-    assert sched.tolist() == [0.95, 0.475, 0.2375, 0.11875, 0.1, 0.1]
+    sched = [0.95]
+    for _ in range(5):
+        sched.append(next_epsilon(sched[-1], 0.5, 0.1))
+    assert sched == [0.95, 0.475, 0.2375, 0.11875, 0.1, 0.1]
 
 
 def test_stop_rule_counts_consecutive_wins():

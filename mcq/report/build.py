@@ -20,7 +20,7 @@ from mcq.greedy_rollout import EVAL_STARTS, greedy_trajectories
 from mcq.report.claims import Claim, Rules, paper_claims
 from mcq.report.records import Configuration, RunRecord, configurations, varying_keys
 from mcq.report.runs import RunStore
-from mcq.statistics import ConfigStats, compare, config_stats, holm
+from mcq.seed_statistics import ConfigStats, compare, config_stats, holm
 from mcq.trajectory_similarity import Similarity, similarity, visitation
 
 __all__ = ["Report", "ReportError", "build_report", "PAPER_FIG10", "GRID_PARAMS"]
@@ -395,11 +395,3 @@ def _sim_dict(s: Similarity) -> dict:
         "excess": s.excess,
         "p_value": s.p_value,
     }
-
-
-def summary_counts(report: Report) -> dict[str, int]:
-    """How many claims got each verdict (logged as metrics of the report's run)."""
-    out: dict[str, int] = {}
-    for c in report.claims:
-        out[c.verdict] = out.get(c.verdict, 0) + 1
-    return out

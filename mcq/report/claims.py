@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mcq.report.records import Configuration
-from mcq.statistics import compare, holm, trend
+from mcq.seed_statistics import compare, holm, trend
 from mcq.trajectory_similarity import Similarity
 
 __all__ = [

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mcq.metrics import summary_metrics
+from mcq.seed_statistics import UNSOLVED
 from mcq.settings import Settings
-from mcq.statistics import UNSOLVED
 
 __all__ = ["RunRecord", "config_of", "Configuration", "configurations", "varying_keys"]
 
@@ -73,7 +73,7 @@ class RunRecord:
 
     @property
     def episodes_to_solve(self) -> float:
-        """Episode of the tenth win in a row, :data:`~mcq.statistics.UNSOLVED` if never."""
+        """Episode of the tenth win in a row, :data:`~mcq.seed_statistics.UNSOLVED` if never."""
         return float(self.summary.get("episodes_to_solve", UNSOLVED))
 
 

@@ -19,10 +19,8 @@ from scipy import stats
 
 __all__ = [
     "UNSOLVED",
-    "solve_values",
     "censored_quantiles",
     "bootstrap_mean_ci",
-    "share_ci",
     "ConfigStats",
     "config_stats",
     "Comparison",
@@ -36,13 +34,6 @@ __all__ = [
 UNSOLVED = np.inf
 
 _SENTINEL = 1e300  # finite stand-in for inf while numpy interpolates quantiles
-
-
-def solve_values(episodes_to_solve: Sequence[float | None]) -> np.ndarray:
-    """Episodes to solve as floats, ``None`` or NaN (not solved) becoming :data:`UNSOLVED`."""
-    out = np.array([UNSOLVED if e is None else float(e) for e in episodes_to_solve], dtype=np.float64)
-    out[np.isnan(out)] = UNSOLVED
-    return out
 
 
 def censored_quantiles(values: np.ndarray, qs: Sequence[float]) -> np.ndarray:
@@ -82,14 +73,6 @@ def bootstrap_mean_ci(values: np.ndarray, confidence: float = 0.95, n_resamples:
         rng=np.random.default_rng(seed),
     )
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
-
-
-def share_ci(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Exact (Clopper-Pearson) interval of a share of solved runs."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="exact")
-    return (float(ci.low), float(ci.high))
 
 
 @dataclass(frozen=True)

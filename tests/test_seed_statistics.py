@@ -5,14 +5,12 @@ import pytest
 from scipy import stats
 
 from mcq.report.claims import FAILS, HOLDS, INCONCLUSIVE, Rules, best_of, cannot_solve, monotone, trajectories_alike
-from mcq.statistics import (
+from mcq.seed_statistics import (
     bootstrap_mean_ci,
     censored_quantiles,
     compare,
     config_stats,
     holm,
-    share_ci,
-    solve_values,
     trend,
 )
 from mcq.trajectory_similarity import distance_matrix, similarity, visitation
@@ -21,7 +19,6 @@ INF = np.inf
 
 
 def test_unsolved_runs_rank_last_in_the_quantiles():
-    assert solve_values([10, None, float("nan"), 5]).tolist() == [10, INF, INF, 5]
     e = np.array([100.0, 200.0, 300.0, INF])
     q25, med, q75 = censored_quantiles(e, [0.25, 0.5, 0.75])
     assert (q25, med) == pytest.approx(np.quantile([100, 200, 300, 400], [0.25, 0.5]))
@@ -43,7 +40,6 @@ def test_config_stats_from_per_seed_numbers():
     assert s.mean_reward_before_solve == pytest.approx(-185.0)
     assert bootstrap_mean_ci(np.array([5.0])) != bootstrap_mean_ci(np.array([5.0]))  # NaNs: one value has no interval
     assert bootstrap_mean_ci(np.array([5.0, 5.0])) == (5.0, 5.0)
-    assert share_ci(0, 20)[0] == 0.0 and share_ci(0, 20)[1] == pytest.approx(0.168, abs=1e-3)
 
 
 def test_mann_whitney_effect_is_cliffs_delta():
