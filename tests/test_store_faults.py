@@ -81,10 +81,9 @@ def test_the_report_says_one_line_for_a_store_that_does_not_exist(tmp_path, monk
         ("sqlite:///nothing-here.db", 2, "there is no MLflow store"),
         ("foo://bar", 2, "unsupported scheme 'foo'"),
     ):
-        with pytest.raises(SystemExit) as info:  # Hydra's job ends the command
-            main(["experiment=exp3", f"tracking.uri={uri}"])
+        assert main(["experiment=exp3", f"tracking.uri={uri}"]) == code
         err = capsys.readouterr().err.strip()
-        assert info.value.code == code and err.count("\n") == 0, err
+        assert err.count("\n") == 0, err
         assert err.startswith(f"mcq.report: error: tracking.uri={uri}: ") and fragment in err
     assert not (tmp_path / "nothing-here.db").exists()
 
