@@ -20,6 +20,7 @@ from mcq.mountain_car import FORCE, GRAVITY, MAX_POSITION, MAX_SPEED, MIN_POSITI
 __all__ = [
     "CHANNELS",
     "MODALITIES",
+    "PRESETS_WITH_BOUNDS",
     "BOUNDS_MODES",
     "channel_ids",
     "channel_bounds",
@@ -29,13 +30,26 @@ __all__ = [
 
 CHANNELS: tuple[str, ...] = ("x", "v", "x_prev", "v_prev", "dx", "dv")
 
-#: Table II of the paper, with FM4 done right (position only).
+#: Table II of the paper, with FM4 done right (position only): FM0 the environment's own
+#: observation; FM1 adds the previous step's position and velocity; FM2 the change since the
+#: previous step; FM3 all six channels; FM4 withholds velocity (the paper's code still passed
+#: it; this does not).
 MODALITIES: dict[str, tuple[str, ...]] = {
     "fm0": ("x", "v"),
     "fm1": ("x", "v", "x_prev", "v_prev"),
     "fm2": ("x", "v", "dx", "dv"),
     "fm3": ("x", "v", "x_prev", "v_prev", "dx", "dv"),
     "fm4": ("x",),
+}
+
+#: Presets beyond Table II, as (channels, per-channel bounds). ``fm4_paper`` is the paper
+#: code's FM4 channel defect: it passed (x, v) and broadcast x's bounds over both, so velocity
+#: was still seen, squeezed into a few of x's bins; set beside fm4 (x only). It reproduces
+#: that defect only: the agent keeps mcq's goal step (target ``agent.goal_reward``, no
+#: bootstrap; the paper code bootstrapped from max Q(s') there) and mcq's clipped bins (the
+#: paper code did not clip; it matters only at x = 0.6, past the goal).
+PRESETS_WITH_BOUNDS: dict[str, tuple[tuple[str, ...], dict[str, list[float]]]] = {
+    "fm4_paper": (("x", "v"), {"v": [MIN_POSITION, MAX_POSITION]}),
 }
 
 # Bounds per channel. "physical" uses the environment's bounds for the state channels

@@ -37,9 +37,13 @@ def _initialize(conf_dir: Path):
     return initialize_config_dir(config_dir=str(conf_dir), version_base="1.3")
 
 
-def config_groups(conf_dir: Path) -> dict[str, list[str]]:
-    """Each top-level config group of ``conf_dir`` with its options (for hints)."""
-    return {d.name: sorted(p.stem for p in d.glob("*.yaml")) for d in sorted(conf_dir.iterdir()) if d.is_dir()}
+def config_groups() -> dict[str, list[str]]:
+    """Each top-level config group with its options, as the initialized Hydra sees them
+    (folders of ``conf/`` and the ConfigStore's groups alike)."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    loader = GlobalHydra.instance().config_loader()
+    return {g: sorted(loader.get_group_options(g)) for g in loader.list_groups("") if g != "hydra"}
 
 
 def compose_config(conf_dir: Path, config_name: str, overrides: list[str]) -> dict:
@@ -58,7 +62,7 @@ def compose_config(conf_dir: Path, config_name: str, overrides: list[str]) -> di
         try:
             cfg = compose(config_name=config_name, overrides=overrides)
         except (HydraException, OmegaConfBaseException) as exc:
-            raise from_hydra(exc, overrides, config_groups(conf_dir)) from None
+            raise from_hydra(exc, overrides, config_groups()) from None
     return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
 
 
@@ -107,7 +111,8 @@ def check_command_line(
 
     overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
     parsed = _split(overrides)
-    groups = config_groups(conf_dir)
+    with _initialize(conf_dir):
+        groups = config_groups()
     for o, text in zip(parsed, overrides):
         key = o.get_key_element().lstrip("+~")
         if key in overlay_groups and key in groups:

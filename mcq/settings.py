@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field, fields
 from enum import Enum, StrEnum
 from typing import Any, ClassVar, Optional
 
-from mcq.channels import BOUNDS_MODES, CHANNELS, MODALITIES, channel_bounds, modality_label
+from mcq.channels import BOUNDS_MODES, CHANNELS, MODALITIES, PRESETS_WITH_BOUNDS, channel_bounds, modality_label
 from mcq.discretizer import UniformGrid
 from mcq.mountain_car import ENV_ID, MAX_EPISODE_STEPS
 from mcq.q_table import dense_bytes
@@ -460,6 +460,11 @@ def register_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(group=SCHEMA_GROUP, name="run", node=Settings, package="_global_")
+    # The modality group's options are the presets themselves, so they have one home.
+    for name, channels in MODALITIES.items():
+        cs.store(group="modality", name=name, node={"name": name, "channels": list(channels)})
+    for name, (channels, bounds) in PRESETS_WITH_BOUNDS.items():
+        cs.store(group="modality", name=name, node={"name": name, "channels": list(channels), "bounds": bounds})
     cs.store(group=SCHEMA_GROUP, name="study", node=_WithStudy, package="_global_")
 
 

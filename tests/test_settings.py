@@ -17,13 +17,6 @@ def test_defaults_are_the_papers(compose):
     assert s.discretizer.bins == (10, 10) and s.run.max_episodes == 10000 and s.run.wins_to_solve == 10
 
 
-def test_yaml_presets_match_table_ii(compose):
-    from mcq.channels import MODALITIES
-
-    for name, channels in MODALITIES.items():
-        assert tuple(compose(f"modality={name}")["modality"]["channels"]) == channels
-
-
 @pytest.mark.parametrize(
     "override, key, fragment",
     [
