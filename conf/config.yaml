@@ -1,10 +1,11 @@
-# Root config of one training run. Groups: env, modality, discretizer, agent.
+# Root config of one training run. Groups: env, modality, discretizer, agent, eval.
 # Every key is documented where its dataclass is declared (mcq/settings.py).
 defaults:
   - env: mountain_car
   - modality: fm0
   - discretizer: uniform
   - agent: q_learning
+  - eval: greedy
   - _self_
 
 run:
@@ -14,6 +15,7 @@ run:
   stats_every: 100        # window of the min/mean/max reward series (the paper used 2)
   record_every: 25        # keep every k-th episode's trajectory (and the last one's)
   snapshot_episodes: [400, 800, 1200]  # Q-table copies for the figures, clipped to the run
+  solve_rule: streak      # streak (wins_to_solve in a row, the paper's), greedy (eval.consecutive evaluations >= eval.threshold), none
 
 engine: auto              # fast (compiled kernel), gym (the reference loop around Gymnasium), auto: fast when it can
 

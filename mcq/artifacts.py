@@ -9,6 +9,9 @@ All files load with ``np.load(path, allow_pickle=False)``. Keys:
   ``snapshot_<ep>_values`` (and ``snapshot_<ep>_full``).
 - ``trajectories.npz``: ``episodes``, ``offsets``, ``x``, ``v``, ``action`` (see
   :class:`mcq.result.Trajectories`).
+- ``eval.npz`` (runs with ``eval.every`` > 0): ``episode`` (the training episode after which
+  each greedy evaluation was played), ``won`` and ``length`` (evaluations x start states),
+  ``success`` and ``return_mean`` per evaluation (see :class:`mcq.result.Evaluation`).
 """
 
 from __future__ import annotations
@@ -18,16 +21,18 @@ from pathlib import Path
 import numpy as np
 
 from mcq.q_table import QTableData
-from mcq.result import RunResult, Trajectories
+from mcq.result import Evaluation, RunResult, Trajectories
 
 __all__ = [
     "FULL_LIMIT",
     "write_episodes",
     "write_q_table",
     "write_trajectories",
+    "write_evaluation",
     "read_episodes",
     "read_q_table",
     "read_trajectories",
+    "read_evaluation",
 ]
 
 #: Dense tables up to this many states are stored whole (unvisited rows included).
@@ -94,3 +99,19 @@ def read_q_table(path: Path) -> tuple[QTableData, dict[int, QTableData]]:
 def read_trajectories(path: Path) -> Trajectories:
     with np.load(path, allow_pickle=False) as f:
         return Trajectories(f["episodes"], f["offsets"], f["x"], f["v"], f["action"])
+
+
+def write_evaluation(result: RunResult, path: Path) -> bool:
+    """Write ``eval.npz`` when the run was evaluated; returns whether it was."""
+    e = result.evaluation
+    if e is None:
+        return False
+    np.savez_compressed(
+        path, episode=e.episodes, won=e.won, length=e.lengths, success=e.success, return_mean=e.return_mean
+    )
+    return True
+
+
+def read_evaluation(path: Path) -> Evaluation:
+    with np.load(path, allow_pickle=False) as f:
+        return Evaluation(f["episode"], f["won"], f["length"])

@@ -16,7 +16,8 @@ from collections.abc import Callable
 import numpy as np
 
 from mcq.channels import channel_ids
-from mcq.kernel import run_episodes
+from mcq.evaluation import NEVER, EvalSchedule, start_positions
+from mcq.kernel import evaluate_greedy, run_episodes
 from mcq.q_table import QTable
 from mcq.result import RunResult, Trajectories
 from mcq.seeding import agent_rng, env_rng, q_init_key
@@ -48,7 +49,9 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
         float(s_agent.epsilon_min),
     )
     max_steps, every, n_max = settings.env.max_episode_steps, s_run.record_every, s_run.max_episodes
-    limits = (np.int64(max_steps), np.int64(every), np.int64(s_run.wins_to_solve), np.int64(n_max))
+    schedule = EvalSchedule(settings.eval, s_run.solve_rule)
+    starts = start_positions(settings.eval)
+    stop_streak = s_run.wins_to_solve  # NEVER once the streak solved a run whose rule is not 'streak'
     env, rng = env_rng(s_run.seed), agent_rng(s_run.seed)
     episodes = (
         np.zeros(n_max, dtype=np.float64),
@@ -60,8 +63,20 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
     stops = sorted({e for e in snapshot_at if e < n_max} | {n_max})
     if progress is not None:
         stops = sorted(set(stops) | set(range(CHUNK_EPISODES, n_max, CHUNK_EPISODES)))
+    if schedule.enabled:
+        stops = sorted(set(stops) | set(range(settings.eval.every, n_max, settings.eval.every)))
 
-    def call(carry, stop):
+    def table_args():
+        return (table.dense, table.keys, table.values, table.visited, table.count, table.key, table.q_low, table.q_high)
+
+    def evaluate(episode):
+        t = time.perf_counter()
+        won_e = np.zeros(starts.size, dtype=bool)
+        lengths_e = np.zeros(starts.size, dtype=np.int64)
+        evaluate_greedy(starts, grid_args, table_args(), np.int64(max_steps), won_e, lengths_e)
+        schedule.add(episode, won_e, lengths_e, time.perf_counter() - t)
+
+    def call(carry, stop, keep_at=0):
         e0 = int(carry[0])
         rows = (stop // every - e0 // every + 2) * (max_steps + 1)
         kept = stop // every - e0 // every + 1
@@ -72,32 +87,57 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
             np.empty(rows, dtype=np.float32),
             np.empty(rows, dtype=np.int8),
         )
-        tab = (table.dense, table.keys, table.values, table.visited, table.count, table.key, table.q_low, table.q_high)
+        limits = (np.int64(max_steps), np.int64(every), np.int64(stop_streak), np.int64(n_max), np.int64(keep_at))
         carry, table.keys, table.values, n_kept, n_rows = run_episodes(
-            env, rng, grid_args, tab, agent, limits, carry, np.int64(stop), episodes, record
+            env, rng, grid_args, table_args(), agent, limits, carry, np.int64(stop), episodes, record
         )
         ep, rw, x, v, a = record
         return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
 
     carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
     call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+    if schedule.enabled:  # the same for the evaluation
+        evaluate_greedy(starts[:0], grid_args, table_args(), np.int64(max_steps), np.zeros(0, bool), np.zeros(0, int))
     snapshots = {}
     parts = []
     started = time.perf_counter()
-    for stop in stops:
-        carry, part = call(carry, stop)
-        parts.append(part)
+    stops = iter(stops)
+    stop = next(stops)
+    while True:
+        # A call ends at ``stop``, or earlier when the streak first reaches wins_to_solve.
+        maybe_eval_stop = schedule.could_stop_at(stop)
+        carry, part = call(carry, stop, stop if maybe_eval_stop else 0)
         episode, streak = int(carry[0]), int(carry[1])
+        first_solve = streak >= stop_streak
         if episode in snapshot_at and episode == stop:
             snapshots[episode] = table.data()
+        if first_solve and s_run.solve_rule != "streak":
+            stop_streak = NEVER
+        last = episode >= n_max or (first_solve and stop_streak != NEVER)
+        if schedule.due(episode, first_solve, last):
+            evaluate(episode)
+        if maybe_eval_stop and episode == stop and not (stop % every == 0 or first_solve or last or schedule.stop):
+            part = _drop_last(part)  # the tentative keep was not the last episode
+        parts.append(part)
         if progress is not None:
             progress(episode)
-        if streak >= s_run.wins_to_solve or episode >= n_max:
+        if last or schedule.stop:
             break
-    seconds = time.perf_counter() - started
+        if episode == stop:
+            stop = next(stops)
+    seconds = time.perf_counter() - started - schedule.seconds
     n = int(carry[0])
     rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
     trajectories = Trajectories(
         rec_eps, np.concatenate([[0], np.cumsum(rec_rows)]).astype(np.int64), rec_x, rec_v, rec_a
     )
-    return RunResult.from_buffers(settings, "fast", n, episodes, table, snapshots, trajectories, seconds)
+    return RunResult.from_buffers(
+        settings, "fast", n, episodes, table, snapshots, trajectories, seconds, schedule.result(), schedule.seconds
+    )
+
+
+def _drop_last(part):
+    """A chunk's recorded trajectories without its last episode."""
+    ep, rw, x, v, a = part
+    rows = int(rw[-1])
+    return ep[:-1], rw[:-1], x[:-rows], v[:-rows], a[:-rows]

@@ -14,12 +14,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from mcq.metrics import episodes_to_solve, window_stats  # noqa: E402
-from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
+from mcq.metrics import episodes_to_solve, robust_solve, window_stats  # noqa: E402
+from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION, REWARD_THRESHOLD  # noqa: E402
 from mcq.projection import project_xv  # noqa: E402
 from mcq.result import RunResult  # noqa: E402
 
-__all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "run_figures"]
+__all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "eval_figure", "run_figures"]
 
 ACTION_NAMES = ("0: left", "1: none", "2: right")
 _ACTION_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange"])
@@ -148,14 +148,45 @@ def epsilon_figure(result: RunResult) -> plt.Figure:
     return fig
 
 
+def eval_figure(result: RunResult) -> plt.Figure:
+    """Greedy success and mean return over the training episodes, with the streak and robust solves."""
+    s, e = result.settings, result.evaluation
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, layout="constrained")
+    top.plot(e.episodes, e.success, "o-", ms=3, color="tab:blue", label="greedy success")
+    top.axhline(s.eval.threshold, color="grey", ls=":", label=f"threshold {s.eval.threshold:g}")
+    bottom.plot(e.episodes, e.return_mean, "o-", ms=3, color="tab:blue", label="greedy mean return")
+    bottom.axhline(REWARD_THRESHOLD, color="grey", ls=":", label=f"Gymnasium reward_threshold {REWARD_THRESHOLD:g}")
+    solve = episodes_to_solve(result.won, s.run.wins_to_solve)
+    robust = robust_solve(e.episodes, e.success, s.eval.every, s.eval.threshold, s.eval.consecutive)
+    for ax in (top, bottom):
+        if solve is not None:
+            ax.axvline(solve, color="tab:green", ls="--", label=f"streak solve, episode {solve}")
+        if robust is not None:
+            ax.axvline(robust, color="tab:purple", ls="-.", label=f"robust solve, episode {robust}")
+        ax.legend(loc="lower right", fontsize=8)
+    top.set_ylim(-0.03, 1.03)
+    top.set_ylabel(f"share of {s.eval.starts} starts reaching the goal")
+    bottom.set_ylabel("mean return over the starts")
+    bottom.set_xlabel("training episode")
+    top.set_title(
+        f"Greedy evaluation, {s.modality.label}: every {s.eval.every} episodes from {s.eval.starts} fixed starts "
+        f"(robust: {s.eval.consecutive} in a row >= {s.eval.threshold:g})",
+        fontsize=10,
+    )
+    return fig
+
+
 def run_figures(result: RunResult) -> dict[str, plt.Figure]:
     """All figures of a run, by file name."""
-    return {
+    figures = {
         "q_table_evolution.png": q_table_figure(result),
         "trajectories.png": trajectory_figure(result),
         "reward.png": reward_figure(result),
         "epsilon.png": epsilon_figure(result),
     }
+    if result.evaluation is not None and result.evaluation.episodes.size:
+        figures["eval.png"] = eval_figure(result)
+    return figures
 
 
 def _bins(s) -> str:

@@ -25,11 +25,11 @@ from mcq.discretizer import grid_index
 from mcq.dynamics import reset_position, step
 from mcq.exploration import next_epsilon
 from mcq.mountain_car import STEP_REWARD
-from mcq.q_learning import greedy_action, td_target, td_update
+from mcq.q_learning import greedy_action, greedy_lookup, td_target, td_update
 from mcq.q_table import N_ACTIONS, table_grow, table_slot
 from mcq.stop_rule import next_streak
 
-__all__ = ["REWARD", "run_episodes", "refresh_cache"]
+__all__ = ["REWARD", "run_episodes", "evaluate_greedy", "refresh_cache"]
 
 REWARD = STEP_REWARD
 
@@ -65,7 +65,9 @@ def run_episodes(env_rng, agent_rng, grid, table, agent, limits, carry, stop_epi
         grid: ``(ids, low, bins, edges, scale)``: channel ids and the uniform grid's arrays.
         table: ``(dense, keys, values, visited, count, key, q_low, q_high)`` of the Q-table.
         agent: ``(alpha, gamma, goal_reward, epsilon_decay, epsilon_min)``.
-        limits: ``(max_steps, record_every, wins_to_solve, max_episodes)``.
+        limits: ``(max_steps, record_every, wins_to_solve, max_episodes, keep_at)``: the streak that
+            stops the loop, and an episode whose trajectory is kept as if it were the last (one
+            after which an evaluation may stop the run; 0 for none).
         carry: ``(episode, streak, epsilon)`` after the episodes already run.
         stop_episode: last episode number this call may run.
         episodes: ``(rewards, lengths, won, epsilons)``, indexed by episode - 1, filled in.
@@ -87,7 +89,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
     ids, low, bins, edges, scale = grid
     _, keys, values, visited, count, key, q_low, q_high = table
     alpha, gamma, goal_reward, epsilon_decay, epsilon_min = agent
-    max_steps, record_every, wins_to_solve, max_episodes = limits
+    max_steps, record_every, wins_to_solve, max_episodes, keep_at = limits
     episode, streak, epsilon = carry
     rewards, lengths, won, epsilons = episodes
     rec_episode, rec_rows, rec_x, rec_v, rec_action = record
@@ -107,7 +109,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
         # Keep every k-th episode and the last one (the final allowed one, or one that
         # could complete the winning streak); rows are written tentatively at n_rows.
         periodic = episode % record_every == 0
-        keep = periodic or episode == max_episodes or streak == wins_to_solve - 1
+        keep = periodic or episode == max_episodes or streak == wins_to_solve - 1 or episode == keep_at
         row = n_rows
         total = 0.0
         steps = 0
@@ -164,7 +166,7 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
         won[i] = terminated
         epsilons[i] = epsilon
         streak = next_streak(streak, terminated)
-        last = episode == max_episodes or streak >= wins_to_solve
+        last = episode == max_episodes or streak >= wins_to_solve or episode == keep_at
         if periodic or (keep and last):
             rec_x[row] = ox
             rec_v[row] = ov
@@ -176,6 +178,42 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
             n_rows = row
         epsilon = next_epsilon(epsilon, epsilon_decay, epsilon_min)
     return (episode, streak, epsilon), keys, values, n_kept, n_rows
+
+
+@njit(cache=True, nogil=True)
+def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
+    """Play the table greedily from each start position, learning nothing; fills ``won`` and ``lengths``.
+
+    The greedy evaluation of :mod:`mcq.evaluation`: the episode of :func:`run_episodes` without
+    exploration, update or insertion (:func:`mcq.q_learning.greedy_lookup` reads the table only),
+    from ``starts[i]`` with velocity 0, until the goal or ``max_steps``.
+    """
+    ids, low, bins, edges, scale = grid
+    dense, keys, values, _, _, key, q_low, q_high = table
+    ch = np.empty(ids.shape[0], dtype=np.float64)
+    for i in range(starts.shape[0]):
+        position = starts[i]
+        velocity = 0.0
+        ox = np.float32(position)
+        ov = np.float32(velocity)
+        channel_values(ox, ov, ox, ov, ids, ch)
+        state = grid_index(ch, low, bins, edges, scale)
+        steps = 0
+        terminated = False
+        while True:
+            action = greedy_lookup(dense, keys, values, state, key, q_low, q_high)
+            position, velocity, terminated = step(position, velocity, action)
+            px = ox
+            pv = ov
+            ox = np.float32(position)
+            ov = np.float32(velocity)
+            channel_values(ox, ov, px, pv, ids, ch)
+            state = grid_index(ch, low, bins, edges, scale)
+            steps += 1
+            if terminated or steps >= max_steps:
+                break
+        won[i] = terminated
+        lengths[i] = steps
 
 
 _COMPILED_IN = (channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule)
@@ -200,3 +238,4 @@ def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:
 
 
 refresh_cache()
+refresh_cache(evaluate_greedy)

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["greedy_action", "td_target", "td_update"]
+from mcq.q_table import N_ACTIONS, initial_value, table_find
+
+__all__ = ["greedy_action", "greedy_lookup", "td_target", "td_update"]
 
 
 @njit(cache=True, nogil=True)
@@ -20,6 +22,26 @@ def greedy_action(values, slot):
     for a in range(1, values.shape[1]):
         if values[slot, a] > values[slot, best]:
             best = a
+    return best
+
+
+@njit(cache=True, nogil=True)
+def greedy_lookup(dense, keys, values, state, key, q_low, q_high):
+    """Greedy action in ``state`` without touching the table (ties to the lowest action).
+
+    A state the table has not seen yet has its hashed initial values, computed here rather
+    than inserted, which is what :func:`greedy_action` would see after an insertion.
+    """
+    s = table_find(dense, keys, state)
+    if s >= 0:
+        return greedy_action(values, s)
+    best = 0
+    best_value = initial_value(key, state, 0, q_low, q_high)
+    for a in range(1, N_ACTIONS):
+        v = initial_value(key, state, a, q_low, q_high)
+        if v > best_value:
+            best = a
+            best_value = v
     return best
 
 

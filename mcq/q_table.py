@@ -20,6 +20,7 @@ __all__ = [
     "QTableData",
     "initial_value",
     "table_slot",
+    "table_find",
     "table_grow",
     "dense_fill",
     "dense_bytes",
@@ -90,6 +91,26 @@ def table_slot(dense, keys, values, visited, count, state, key, low, high):
                 values[i, a] = initial_value(key, state, a, low, high)
             count[0] += 1
             return i
+        i = (i + 1) & mask
+
+
+@njit(cache=True, nogil=True)
+def table_find(dense, keys, state):
+    """Row of ``state``, or -1 when a sparse table has never seen it; inserts nothing.
+
+    Greedy evaluation reads the table through this, so that evaluating leaves every array of
+    the table (and so the training that follows) exactly as it was.
+    """
+    if dense:
+        return state
+    mask = keys.shape[0] - 1
+    i = np.int64(_mix64(np.uint64(state)) & np.uint64(mask))
+    while True:
+        k = keys[i]
+        if k == state:
+            return i
+        if k == _EMPTY:
+            return -1
         i = (i + 1) & mask
 
 

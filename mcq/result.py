@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mcq.mountain_car import STEP_REWARD
 from mcq.q_table import QTableData
 from mcq.settings import Settings
 
-__all__ = ["Trajectories", "RunResult"]
+__all__ = ["Trajectories", "Evaluation", "RunResult"]
 
 
 @dataclass
@@ -37,6 +38,42 @@ class Trajectories:
 
 
 @dataclass
+class Evaluation:
+    """The greedy evaluations of a run: one row per evaluation, one column per start state.
+
+    Evaluation ``i`` played the table as it stood after training episode ``episodes[i]``.
+    """
+
+    episodes: np.ndarray  # int64 (k,), 1-based training episode after which it was played
+    won: np.ndarray  # bool (k, starts): the episode from that start reached the goal
+    lengths: np.ndarray  # int64 (k, starts): its steps (the time limit when it did not)
+
+    @classmethod
+    def empty(cls, starts: int) -> Evaluation:
+        return cls(np.zeros(0, np.int64), np.zeros((0, starts), bool), np.zeros((0, starts), np.int64))
+
+    @property
+    def success(self) -> np.ndarray:
+        """Share of the starts that reached the goal, per evaluation."""
+        return self.won.mean(axis=1) if self.won.size else np.zeros(self.episodes.size)
+
+    @property
+    def return_mean(self) -> np.ndarray:
+        """Mean return over the starts, per evaluation (every step costs the same reward)."""
+        return STEP_REWARD * self.lengths.mean(axis=1) if self.lengths.size else np.zeros(self.episodes.size)
+
+    def equals(self, other: Evaluation) -> bool:
+        return (
+            all(
+                getattr(self, n).dtype == getattr(other, n).dtype
+                and getattr(self, n).tobytes() == getattr(other, n).tobytes()
+                for n in ("episodes", "won", "lengths")
+            )
+            and self.won.shape == other.won.shape
+        )
+
+
+@dataclass
 class RunResult:
     """One training run, complete enough to recompute every metric and figure from it."""
 
@@ -51,9 +88,13 @@ class RunResult:
     trajectories: Trajectories | None = None
     train_seconds: float = 0.0
     q_table_bytes: int = 0
+    evaluation: Evaluation | None = None  # None when eval.every = 0
+    eval_seconds: float = 0.0  # time spent evaluating (not part of train_seconds)
 
     @classmethod
-    def from_buffers(cls, settings, engine, n, episodes, table, snapshots, trajectories, seconds) -> RunResult:
+    def from_buffers(
+        cls, settings, engine, n, episodes, table, snapshots, trajectories, seconds, evaluation=None, eval_seconds=0.0
+    ) -> RunResult:
         """The result of an engine that filled per-episode buffers sized for ``max_episodes``.
 
         ``episodes`` is (rewards, lengths, won, epsilons); only the ``n`` episodes run are
@@ -72,6 +113,8 @@ class RunResult:
             trajectories=trajectories,
             train_seconds=seconds,
             q_table_bytes=table.nbytes,
+            evaluation=evaluation,
+            eval_seconds=eval_seconds,
         )
 
     @property

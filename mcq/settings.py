@@ -24,6 +24,8 @@ __all__ = [
     "AgentSettings",
     "RunSettings",
     "TrackingSettings",
+    "EvalSettings",
+    "SOLVE_RULES",
     "Settings",
     "settings_from_dict",
     "fast_engine_unsupported",
@@ -124,6 +126,10 @@ class RunSettings:
     """Keep the trajectory of every k-th episode (and of the last one)."""
     snapshot_episodes: tuple[int, ...] = (400, 800, 1200)
     """Episodes after which a copy of the Q-table is kept for the figures."""
+    solve_rule: str = "streak"
+    """When the run stops before ``max_episodes``: 'streak' (``wins_to_solve`` wins in a row, the
+    paper's rule), 'greedy' (the first ``eval.consecutive`` greedy evaluations in a row at or above
+    ``eval.threshold``; needs ``eval.every`` > 0) or 'none' (train the whole budget)."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,47 @@ class TrackingSettings:
     """Log every k-th episode of the per-episode series (the artifacts keep every episode)."""
 
 
+# --- greedy evaluation (issue 12) ------------------------------------------------------
+
+SOLVE_RULES = ("streak", "greedy", "none")
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Greedy evaluation during training: no learning, no exploration, the same starts for every agent.
+
+    Ten wins in a row while exploring (the paper's criterion) says little about the policy that was
+    learned; playing the table greedily from fixed starts says what it does.
+    """
+
+    every: int = 100
+    """Episodes between two evaluations (after episodes every, 2 * every, ...); 0 turns evaluation off.
+    The final table is evaluated too, when the run ends between two evaluations."""
+    starts: int = 100
+    """Start states of an evaluation: MountainCar-v0's first ``starts`` resets after seeding it with
+    ``seed``, the same for every agent, seed, modality and evaluation."""
+    seed: int = 1_000_000
+    """Environment seed of the start states (far from the training seeds 0, 1, ...)."""
+    threshold: float = 0.9
+    """Share of starts reaching the goal that counts as a successful evaluation, in [0, 1]."""
+    consecutive: int = 3
+    """Successful scheduled evaluations in a row that count as a robust solve."""
+
+
+def _eval_settings(cfg: Any) -> EvalSettings:
+    e, d = _section(cfg, "eval", EvalSettings), EvalSettings()
+    return EvalSettings(
+        every=_integer("eval.every", e.get("every", d.every), 0),
+        starts=_integer("eval.starts", e.get("starts", d.starts), 1),
+        seed=_integer("eval.seed", e.get("seed", d.seed), 0),
+        threshold=_number("eval.threshold", e.get("threshold", d.threshold), 0, 1, what=", 0 <= threshold <= 1"),
+        consecutive=_integer("eval.consecutive", e.get("consecutive", d.consecutive), 1),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+
+
 @dataclass(frozen=True)
 class Settings:
     env: EnvSettings = EnvSettings()
@@ -154,6 +201,7 @@ class Settings:
     """Which engine runs the loop: 'fast' (the compiled kernel), 'gym' (the reference, around the
     Gymnasium object) or 'auto' (fast when :func:`fast_engine_unsupported` finds nothing, else gym)."""
     tracking: TrackingSettings = TrackingSettings()
+    eval: EvalSettings = EvalSettings()
 
     def channel_bounds(self):
         """Low and high bound of each channel: the bounds mode, then the modality's overrides."""
@@ -357,7 +405,11 @@ def settings_from_dict(cfg: dict) -> Settings:
         stats_every=_integer("run.stats_every", r.get("stats_every", 100), 1),
         record_every=_integer("run.record_every", r.get("record_every", 25), 1),
         snapshot_episodes=tuple(sorted({_integer("run.snapshot_episodes", s, 1) for s in snaps})),
+        solve_rule=_choice("run.solve_rule", r.get("solve_rule", "streak"), SOLVE_RULES),
     )
+    evaluation = _eval_settings(cfg.get("eval"))
+    if run.solve_rule == "greedy" and evaluation.every == 0:
+        raise ConfigError("run.solve_rule", "greedy", "allowed only with eval.every > 0; or streak, none")
 
     engine = _choice("engine", cfg.get("engine", "auto"), ENGINES)
 
@@ -386,7 +438,7 @@ def settings_from_dict(cfg: dict) -> Settings:
         series_every=_integer("tracking.series_every", t.get("series_every", 1), 1),
     )
 
-    settings = Settings(env, modality, discretizer, agent, run, engine, tracking)
+    settings = Settings(env, modality, discretizer, agent, run, engine, tracking, evaluation)
     if settings.n_states * 3 >= 2**63:  # state indices and the init hash's (state, action) are 64-bit
         raise ConfigError(
             "discretizer.bins",

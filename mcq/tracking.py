@@ -17,8 +17,8 @@ from urllib.parse import urlparse
 import numpy as np
 
 import mcq
-from mcq.artifacts import write_episodes, write_q_table, write_trajectories
-from mcq.metrics import summary_metrics, window_stats
+from mcq.artifacts import write_episodes, write_evaluation, write_q_table, write_trajectories
+from mcq.metrics import result_eval_metrics, summary_metrics, window_stats
 from mcq.result import RunResult
 from mcq.settings import Settings, TrackingSettings, flatten
 
@@ -153,6 +153,8 @@ class RunTracker:
             states_visited=result.states_visited,
             q_table_bytes=result.q_table_bytes,
         )
+        eval_summary, eval_series = result_eval_metrics(result)  # greedy evaluation: scalars and series
+        summary.update(eval_summary)
         ts = int(time.time() * 1000)
         series = [Metric(k, float(v), ts, 0) for k, v in summary.items()]
         k = s.tracking.series_every
@@ -161,6 +163,8 @@ class RunTracker:
         series += [Metric("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons[k - 1 :: k])]
         steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
         for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
+            series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+        for name, (steps, vals) in eval_series.items():
             series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
         self._log(series)
         self.timings["metrics"] = time.perf_counter() - t0
@@ -174,6 +178,7 @@ class RunTracker:
             write_episodes(result, d / "episodes.npz")
             write_q_table(result, d / "q_table.npz")
             write_trajectories(result, d / "trajectories.npz")
+            write_evaluation(result, d / "eval.npz")
             self.client.log_artifacts(self.run_id, str(d))
         self.timings["artifacts"] = time.perf_counter() - t0
 

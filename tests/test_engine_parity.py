@@ -118,6 +118,9 @@ def assert_same_run(a, b):
     for k in a.snapshots:
         assert a.snapshots[k].equals(b.snapshots[k]), f"snapshot {k}"
     assert a.q_table_bytes == b.q_table_bytes and a.states_visited == b.states_visited
+    assert (a.evaluation is None) == (b.evaluation is None)
+    if a.evaluation is not None:  # the greedy evaluations too (the default config evaluates)
+        assert a.evaluation.equals(b.evaluation)
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -63,9 +63,10 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
     assert win[0].value == pytest.approx(result.rewards[:20].mean())
 
     names = {a.path for a in client.list_artifacts(run_id)}
-    assert {"config.yaml", "episodes.npz", "q_table.npz", "trajectories.npz", "figures"} <= names
+    assert {"config.yaml", "episodes.npz", "q_table.npz", "trajectories.npz", "eval.npz", "figures"} <= names
     figs = {a.path for a in client.list_artifacts(run_id, "figures")}
-    assert figs == {f"figures/{n}" for n in ("q_table_evolution.png", "trajectories.png", "reward.png", "epsilon.png")}
+    drawn = ("q_table_evolution.png", "trajectories.png", "reward.png", "epsilon.png", "eval.png")
+    assert figs == {f"figures/{n}" for n in drawn}
 
     local = Path(client.download_artifacts(run_id, "", str(tmp_path / "dl")))
     eps = read_episodes(local / "episodes.npz")
