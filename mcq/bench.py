@@ -9,7 +9,9 @@ Prints, as medians of repeated measurements:
   (from the cache): import time and the extra time of the first run;
 - two seeds on two threads against the same two seeds one after the other (the kernel
   releases the GIL);
-- the peak resident memory of an FM3, 25-bin, 10,000-episode run (sparse table).
+- the peak resident memory of an FM3, 25-bin, 10,000-episode run (sparse table);
+- what greedy evaluation (``conf/eval/greedy.yaml``) costs against the training it watches,
+  on the default run and on a whole 10,000-episode budget (``run.solve_rule=none``).
 
 Wall-clock numbers depend on what else the machine runs: the load average is printed
 with them, and so is the CPU time of the measured thread (steps per CPU second).
@@ -162,6 +164,26 @@ def _threads(settings_pair, repeats: int) -> tuple[float, float, float]:
     return statistics.median(sequential), statistics.median(threaded), statistics.median(busy)
 
 
+def _eval_cost(config: dict, repeats: int) -> dict:
+    """Median seconds of training and of evaluating in fast runs of ``config`` (the config's eval settings)."""
+    from mcq.settings import settings_from_dict
+    from mcq.training import train
+
+    settings = settings_from_dict({**config, "engine": "fast", "tracking": {"enabled": False}})
+    results = [train(settings) for _ in range(repeats)]
+    r = results[0]
+    return {
+        "episodes": r.episodes,
+        "train_steps": r.steps_total,
+        "eval_steps": int(r.evaluation.lengths.sum()) if r.evaluation is not None else 0,
+        "evaluations": int(r.evaluation.episodes.size) if r.evaluation is not None else 0,
+        "train": statistics.median(x.train_seconds for x in results),
+        "eval": statistics.median(x.eval_seconds for x in results),
+        "every": settings.eval.every,
+        "starts": settings.eval.starts,
+    }
+
+
 def _load() -> str:
     return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
@@ -233,6 +255,24 @@ def main(argv: list[str] | None = None) -> int:
         f"  one thread {seq:,.0f} steps/s, two threads {par:,.0f} steps/s: {par / seq:.2f}x "
         f"(the process kept {busy:.2f} CPUs busy while the two threads ran)"
     )
+
+    print()
+    print(f"greedy evaluation against training, fast engine (load average {_load()}):")
+    budget = max(2, int(10_000 * scale))
+    for label, config in (
+        ("default run (FM0, 10 bins, seed 0)", {}),
+        (f"FM0, 10 bins, all {budget} episodes", {"run": {"solve_rule": "none", "max_episodes": budget}}),
+        (
+            f"FM3, 25 bins, all {budget} episodes",
+            {**WORKLOADS[2][1], "run": {"solve_rule": "none", "max_episodes": budget}},
+        ),
+    ):
+        c = _eval_cost(config, repeats)
+        print(
+            f"  {label}: {c['episodes']} episodes, {c['train_steps']:,} steps in {c['train'] * 1e3:.1f} ms; "
+            f"{c['evaluations']} evaluations (every {c['every']}, {c['starts']} starts), {c['eval_steps']:,} steps "
+            f"in {c['eval'] * 1e3:.1f} ms: {c['eval'] / c['train']:.2f}x the training time"
+        )
 
     rss = _probe("rss")
     print()

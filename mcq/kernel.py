@@ -180,6 +180,9 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
     return (episode, streak, epsilon), keys, values, n_kept, n_rows
 
 
+_greedy_lookup = njit(nogil=True, inline="always")(greedy_lookup.py_func)
+
+
 @njit(cache=True, nogil=True)
 def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
     """Play the table greedily from each start position, learning nothing; fills ``won`` and ``lengths``.
@@ -188,26 +191,35 @@ def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
     exploration, update or insertion (:func:`mcq.q_learning.greedy_lookup` reads the table only),
     from ``starts[i]`` with velocity 0, until the goal or ``max_steps``.
     """
+    if table[0]:  # as in run_episodes: one loop, compiled once per storage
+        _evaluate(True, starts, grid, table, max_steps, won, lengths)
+    else:
+        _evaluate(False, starts, grid, table, max_steps, won, lengths)
+
+
+@njit(nogil=True, inline="always")
+def _evaluate(dense, starts, grid, table, max_steps, won, lengths):
+    """The loop of :func:`evaluate_greedy`, with the storage ``dense`` a compile-time constant."""
     ids, low, bins, edges, scale = grid
-    dense, keys, values, _, _, key, q_low, q_high = table
+    _, keys, values, _, _, key, q_low, q_high = table
     ch = np.empty(ids.shape[0], dtype=np.float64)
     for i in range(starts.shape[0]):
         position = starts[i]
         velocity = 0.0
         ox = np.float32(position)
         ov = np.float32(velocity)
-        channel_values(ox, ov, ox, ov, ids, ch)
+        _channel_values(ox, ov, ox, ov, ids, ch)
         state = grid_index(ch, low, bins, edges, scale)
         steps = 0
         terminated = False
         while True:
-            action = greedy_lookup(dense, keys, values, state, key, q_low, q_high)
+            action = _greedy_lookup(dense, keys, values, state, key, q_low, q_high)
             position, velocity, terminated = step(position, velocity, action)
             px = ox
             pv = ov
             ox = np.float32(position)
             ov = np.float32(velocity)
-            channel_values(ox, ov, px, pv, ids, ch)
+            _channel_values(ox, ov, px, pv, ids, ch)
             state = grid_index(ch, low, bins, edges, scale)
             steps += 1
             if terminated or steps >= max_steps:
