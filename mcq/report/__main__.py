@@ -87,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     for c in report.claims:
         print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
+    for c in report.claims_greedy:
+        print(f"mcq.report: [greedy criterion: {c.verdict}] {c.statement}: {c.measured}")
     if args["log"]:
         rid = log_report(args["tracking.uri"], args["tracking.experiment"], report, Path(args["out"]))
         print(

@@ -63,6 +63,8 @@ class Report:
     mcq_version: str = mcq.__version__
     commits: list[str] = field(default_factory=list)
     rules: Rules = Rules()
+    claims_greedy: list[Claim] = field(default_factory=list)  # the same claims under the greedy criterion
+    criteria: dict = field(default_factory=dict)  # survival, fixed-budget IQM, improvement (greedy_section)
 
     def to_json(self) -> dict:
         def clean(o):
@@ -361,6 +363,7 @@ def build_report(
         comparisons = _comparisons(panels, varying[0] if varying else "modality")
 
     claims = paper_claims(experiment, configs, similarity_by_bins, rules)
+    claims_greedy, criteria = _criteria(configs, varying, panels, by, experiment, similarity_by_bins, rules, out, figs)
     report = Report(
         experiment=experiment,
         uri=store.uri,
@@ -377,11 +380,60 @@ def build_report(
         generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         commits=sorted({r.tags.get("git_commit", "?")[:10] for r in records}),
         rules=rules,
+        claims_greedy=claims_greedy,
+        criteria=criteria,
     )
     (out / "report.json").write_text(json.dumps(report.to_json(), indent=1))
     (out / "index.html").write_text(render(report, out))
     log(f"report written to {out / 'index.html'}")
     return report
+
+
+def _criteria(configs, varying, panels, by, experiment, similarity_by_bins, rules, out, figs):
+    """The greedy criterion beside the paper's: claims, survival curves, fixed-budget success, figures."""
+    from mcq.report import figures as rf
+    from mcq.report import greedy_section as gs
+
+    if not gs.evaluated(configs):
+        return [], {"note": "no run of this experiment was logged with greedy evaluations (eval.every = 0)"}
+    claims = paper_claims(experiment, configs, similarity_by_bins, rules, criterion="greedy")
+    curves = gs.survival_curves(configs)
+    scores = gs.budget_scores(configs, varying)
+    budgets = gs.budget_rows(scores)
+    criteria = {
+        "survival": gs.survival_rows(configs, curves),
+        "budgets": budgets,
+        "improvement": gs.improvement_rows(scores),
+        "eval": asdict(configs[0].runs[0].settings.eval),
+    }
+    key = "modality" if "modality" in varying else (varying[0] if varying else "modality")
+    figs.append(
+        Figure(
+            _save(
+                rf.survival_figure(curves, panels, key, f"{experiment}: episodes to solve, both criteria"),
+                out,
+                "survival.png",
+            ),
+            "Episodes to solve under both criteria (Kaplan-Meier)",
+            "Share of seeds solved by each episode: left the paper's ten wins in a row while exploring, right the "
+            "robust greedy solve (greedy evaluations in a row at or above the threshold). Runs that did not solve "
+            "are censored where they stopped.",
+        )
+    )
+    if budgets:
+        figs.append(
+            Figure(
+                _save(
+                    rf.profile_figure(budgets, gs.TAUS, f"{experiment}: greedy success after a fixed budget"),
+                    out,
+                    "performance_profiles.png",
+                ),
+                "Performance profiles of greedy success",
+                "Share of runs whose greedy success (share of the fixed starts reaching the goal) exceeds tau, after "
+                "each budget (Agarwal et al. 2021); a run stopped earlier by its rule keeps its final policy.",
+            )
+        )
+    return claims, criteria
 
 
 def _sim_dict(s: Similarity) -> dict:

@@ -48,6 +48,7 @@ __all__ = [
     "cannot_solve",
     "trajectories_alike",
     "paper_claims",
+    "CRITERIA",
 ]
 
 HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
@@ -178,19 +179,23 @@ _CANNOT = "holds iff no seed solved within {h} episodes"
 _TRAJ = "excess < {m:.0%} holds; >= {m:.0%} with permutation p < {a} does not"
 
 
-def _by(configs: Sequence[Configuration], key: str, **where) -> dict[str, np.ndarray]:
+#: The two solve criteria every claim is judged under: the paper's streak, and greedy evaluation.
+CRITERIA = {"streak": "episodes_to_solve", "greedy": "episodes_to_robust_solve"}
+
+
+def _by(configs: Sequence[Configuration], key: str, criterion: str = "streak", **where) -> dict[str, np.ndarray]:
     out: dict[str, list[float]] = {}
     for c in configs:
         if all(str(c.config[k]) == str(v) for k, v in where.items()):
-            out.setdefault(str(c.config[key]), []).extend(c.column("episodes_to_solve").tolist())
+            out.setdefault(str(c.config[key]), []).extend(c.column(CRITERIA[criterion]).tolist())
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-def _pooled(configs: Sequence[Configuration], key: str, **where):
+def _pooled(configs: Sequence[Configuration], key: str, criterion: str = "streak", **where):
     x, y, counts = [], [], {}
     for c in configs:
         if all(str(c.config[k]) == str(v) for k, v in where.items()):
-            e = c.column("episodes_to_solve")
+            e = c.column(CRITERIA[criterion])
             x += [float(c.config[key])] * e.size
             y += e.tolist()
             counts[c.config[key]] = counts.get(c.config[key], 0) + e.size
@@ -211,13 +216,19 @@ def paper_claims(
     configs: Sequence[Configuration],
     similarity: Mapping[str, tuple[Similarity | None, Sequence[str]]] | None = None,
     rules: Rules = Rules(),
+    criterion: str = "streak",
 ) -> list[Claim]:
     """The paper's claims that ``experiment`` (exp1, exp2, exp3) can test, with verdicts.
 
     ``similarity`` maps a bins level to the trajectory comparison of the paper's Fig. 10
-    modalities at that level and the modalities left out of it (exp3 only).
+    modalities at that level and the modalities left out of it (exp3 only). ``criterion``
+    says what "solved" means (:data:`CRITERIA`): ``streak`` (ten wins in a row while
+    exploring, the paper's) or ``greedy`` (the robust solve of greedy evaluation); the same
+    rules apply to either.
     """
     a = rules.alpha
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion={criterion} is not allowed; allowed: {', '.join(CRITERIA)}")
     out: list[Claim] = []
     if experiment == "exp1":
         for key, direction, statement, paper in (
@@ -236,7 +247,7 @@ def paper_claims(
                 "decay 0.35, the largest tried, best (Fig. 4)",
             ),
         ):
-            x, y, counts = _pooled(configs, key)
+            x, y, counts = _pooled(configs, key, criterion)
             out.append(
                 _claim(
                     f"exp1-{key}",
@@ -247,7 +258,7 @@ def paper_claims(
                     monotone(x, y, direction, key, rules, counts),
                 )
             )
-        groups = _by(configs, "decay")
+        groups = _by(configs, "decay", criterion)
         out.append(
             _claim(
                 "exp1-decay-0.35",
@@ -259,7 +270,7 @@ def paper_claims(
             )
         )
     elif experiment == "exp2":
-        x, y, counts = _pooled(configs, "decay")
+        x, y, counts = _pooled(configs, "decay", criterion)
         out.append(
             _claim(
                 "exp2-larger-decay",
@@ -277,7 +288,7 @@ def paper_claims(
                 "Decay 0.35 is best",
                 "'decay 0.35 does result in the least number of episodes' (Sec. III-C)",
                 _BEST.format(a=a),
-                best_of(_by(configs, "decay"), "0.35", rules),
+                best_of(_by(configs, "decay", criterion), "0.35", rules),
             )
         )
     elif experiment == "exp3":
@@ -289,7 +300,7 @@ def paper_claims(
                     f"FM0 needs the fewest episodes ({b} bins)",
                     "FM0 'required the smallest number of episodes' (Fig. 9)",
                     _BEST.format(a=a),
-                    best_of(_by(configs, "modality", bins=b), "fm0", rules),
+                    best_of(_by(configs, "modality", criterion, bins=b), "fm0", rules),
                 )
             )
         for m, paper in (
@@ -300,7 +311,7 @@ def paper_claims(
                 cs = [c for c in configs if c.config["modality"] == m and str(c.config["bins"]) == b]
                 if not cs:
                     continue
-                e = np.concatenate([c.column("episodes_to_solve") for c in cs])
+                e = np.concatenate([c.column(CRITERIA[criterion]) for c in cs])
                 streaks = np.concatenate([c.column("max_win_streak") for c in cs])
                 max_ep = min(int(c.config["max_episodes"]) for c in cs)
                 out.append(
@@ -327,7 +338,7 @@ def paper_claims(
             )
         levels = _bins_levels(configs)
         if len(levels) > 1:
-            x, y, counts = _pooled(configs, "bins", modality="fm0")
+            x, y, counts = _pooled(configs, "bins", criterion, modality="fm0")
             out.append(
                 _claim(
                     "exp3-bins",

@@ -31,6 +31,8 @@ __all__ = [
     "solve_figure",
     "trajectories_figure",
     "similarity_figure",
+    "survival_figure",
+    "profile_figure",
 ]
 
 _COLORS = plt.get_cmap("tab10").colors
@@ -296,5 +298,75 @@ def similarity_figure(sims: Mapping[str, Similarity], title: str) -> plt.Figure:
         ax.set_yticklabels(s.groups, fontsize=8)
         ax.set_title(f"{panel} bins: excess {s.excess:+.0%}, p={s.p_value:.2g}", fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8, label="Jensen-Shannon distance (0 same, 1 disjoint)")
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+# --- the two solve criteria (issue 12; computed in mcq.report.greedy_section) ---------------
+
+
+def survival_figure(curves, panels: Mapping[str, Sequence[Configuration]], label_key: str, title: str) -> plt.Figure:
+    """Kaplan-Meier share solved per episode with 95% bands: streak criterion left, greedy right, one row per panel."""
+    rows = len(panels)
+    fig, axes = plt.subplots(rows, 2, figsize=(13, 4.2 * rows), squeeze=False, sharey=True, layout="constrained")
+    names = {"streak": "ten wins in a row (the paper's)", "greedy": "robust greedy solve"}
+    for row, (panel, configs) in enumerate(panels.items()):
+        for col, criterion in enumerate(("streak", "greedy")):
+            ax = axes[row, col]
+            for i, c in enumerate(configs):
+                k = curves[(c.label, criterion)]
+                t = np.concatenate([[0.0], k.times])
+                ax.step(
+                    t, np.concatenate([[0.0], k.solved]), where="post", color=_color(i), label=str(c.config[label_key])
+                )
+                ax.fill_between(
+                    t,
+                    np.concatenate([[0.0], k.low]),
+                    np.concatenate([[0.0], k.high]),
+                    step="post",
+                    color=_color(i),
+                    alpha=0.12,
+                )
+                if np.isfinite(k.median):
+                    ax.plot(k.median, 0.5, "o", color=_color(i), ms=4)
+            ax.axhline(0.5, color="grey", lw=0.8, ls=":")
+            ax.set_title(f"{panel}: {names[criterion]}", fontsize=10)
+            ax.set_xlabel("episode")
+            ax.set_ylim(0, 1.02)
+            if col == 0:
+                ax.set_ylabel("share of seeds solved (Kaplan-Meier)")
+            ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle(title + " (bands: pointwise 95%; dots: medians; runs censored where they stopped)", fontsize=11)
+    return fig
+
+
+def profile_figure(rows: Sequence[dict], taus: np.ndarray, title: str) -> plt.Figure:
+    """Performance profiles: share of runs whose greedy success exceeds tau, one panel per budget."""
+    budgets = sorted({r["budget"] for r in rows})
+    fig, axes = plt.subplots(
+        1,
+        max(1, len(budgets)),
+        figsize=(5.2 * max(1, len(budgets)), 4.3),
+        squeeze=False,
+        sharey=True,
+        layout="constrained",
+    )
+    for ax, budget in zip(axes[0], budgets):
+        pooled = [
+            r
+            for r in rows
+            if r["budget"] == budget
+            and (
+                r["task"] == "all tasks"
+                or "all tasks" not in {q["task"] for q in rows if q["budget"] == budget and q["group"] == r["group"]}
+            )
+        ]
+        for i, r in enumerate(pooled):
+            ax.plot(taus, r["profile"], color=_color(i), label=f"{r['group']} (IQM {r['iqm']:.2f}, n={r['n']})")
+        ax.set_title(f"after {budget:,} episodes", fontsize=10)
+        ax.set_xlabel("tau: share of starts reaching the goal")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize=7, loc="lower left")
+    axes[0, 0].set_ylabel("share of runs with greedy success > tau")
     fig.suptitle(title, fontsize=11)
     return fig

@@ -15,7 +15,7 @@ from pathlib import Path
 __all__ = ["render", "SECTIONS"]
 
 #: Section ids, in page order (tests check them).
-SECTIONS = ("claims", "configurations", "comparisons", "trajectory-similarity", "tuned", "figures")
+SECTIONS = ("claims", "configurations", "criteria", "comparisons", "trajectory-similarity", "tuned", "figures")
 
 _STYLE = """
 body{font-family:system-ui,sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;color:#222}
@@ -60,13 +60,25 @@ def _table(head: list[str], rows: list[list[str]], left: int = 1) -> str:
 
 
 def _claims(report) -> str:
+    greedy = {c.id: c for c in getattr(report, "claims_greedy", [])}
     rows = [
-        [_e(c.statement), _e(c.paper), _e(c.measured), f"<b>{_e(c.verdict)}</b>", _e(c.rule)] for c in report.claims
+        [_e(c.statement), _e(c.paper), _e(c.measured), f"<b>{_e(c.verdict)}</b>", _e(c.rule)]
+        + ([_e(greedy[c.id].measured), f"<b>{_e(greedy[c.id].verdict)}</b>"] if c.id in greedy else ["-", "-"])
+        for c in report.claims
     ]
     if not rows:
         return "<p>The paper drew no conclusion from this experiment; no claims are tested.</p>"
-    t = _table(["claim", "paper reported", "mcq measured", "verdict", "rule"], rows, left=5)
-    for c in report.claims:  # colour the verdict cells
+    head = [
+        "claim",
+        "paper reported",
+        "mcq measured",
+        "verdict",
+        "rule",
+        "measured, greedy criterion",
+        "verdict, greedy",
+    ]
+    t = _table(head, rows, left=7)
+    for c in [*report.claims, *greedy.values()]:  # colour the verdict cells
         t = t.replace(
             f"<td class='l'><b>{_e(c.verdict)}</b></td>",
             f"<td class='l {c.verdict.replace(' ', '-')}'><b>{_e(c.verdict)}</b></td>",
@@ -113,6 +125,84 @@ def _configurations(report) -> str:
         "<p>Episodes to solve: the episode of the tenth win in a row. Median and IQR count unsolved seeds as "
         "slower than all others ('not solved' when the quantile falls among them); the mean and its BCa bootstrap "
         "interval are over the solved seeds only.</p>"
+    )
+
+
+def _criteria(report) -> str:
+    """The two solve criteria side by side (mcq/report/greedy_section.py computes every number)."""
+    c = getattr(report, "criteria", {}) or {}
+    if not c.get("survival"):
+        return f"<p>{_e(c.get('note', 'Not computed.'))}</p>"
+    ev = c.get("eval", {})
+    by_config: dict = {}
+    for r in c["survival"]:
+        by_config.setdefault(r["configuration"], {})[r["criterion"]] = r
+
+    def med(r):
+        lo, hi = r["median_ci"]
+        return f"{_n(r['median'])} ({_n(lo)} - {_n(hi)})"
+
+    rows = [
+        [
+            _e(name),
+            str(s["streak"]["n"]),
+            f"{s['streak']['n_solved']}",
+            med(s["streak"]),
+            f"{s['greedy']['n_solved']}",
+            med(s["greedy"]),
+        ]
+        for name, s in by_config.items()
+    ]
+    out = _table(
+        [
+            "configuration",
+            "seeds",
+            "solved, streak",
+            "KM median (95% CI), streak",
+            "solved, greedy",
+            "KM median (95% CI), greedy",
+        ],
+        rows,
+    )
+    out += (
+        "<p>Streak: ten wins in a row while exploring (the paper's). Greedy: the first of "
+        f"{_e(ev.get('consecutive', '?'))} evaluations in a row (every {_e(ev.get('every', '?'))} episodes, the same "
+        f"{_e(ev.get('starts', '?'))} start states for every run) with at least {_e(ev.get('threshold', '?'))} of the "
+        "starts reaching the goal. Medians are read off the Kaplan-Meier curves (runs that did not solve are censored "
+        "where they stopped; 'not solved': the curve never reaches one half).</p>"
+    )
+    if c.get("budgets"):
+        rows = [
+            [
+                f"{r['budget']:,}",
+                _e(r["group"]),
+                _e(r["task"]),
+                str(r["n"]),
+                _n(r["iqm"], 2),
+                f"{_n(r['ci'][0], 2)} - {_n(r['ci'][1], 2)}",
+                _n(r["mean"], 2),
+                _n(r["median"], 2),
+            ]
+            for r in c["budgets"]
+        ]
+        out += "<h3>Greedy success after a fixed budget</h3>" + _table(
+            ["episodes", "group", "task", "runs", "IQM", "95% CI (stratified bootstrap)", "mean", "median"],
+            rows,
+            left=3,
+        )
+    if c.get("improvement"):
+        rows = [
+            [f"{r['budget']:,}", _e(r["x"]), _e(r["y"]), _n(r["p"], 2), f"{_n(r['ci'][0], 2)} - {_n(r['ci'][1], 2)}"]
+            for r in c["improvement"]
+        ]
+        out += "<h3>Probability of improvement</h3>" + _table(
+            ["episodes", "X", "Y", "P(X > Y)", "95% CI"], rows, left=3
+        )
+    return out + (
+        "<p>A run's score after B episodes is the greedy success of its last evaluation at or before B (a run its "
+        "rule stopped earlier keeps its final policy). IQM: mean of the middle 50% of runs; intervals: percentile "
+        "bootstrap resampling runs within each task (bins level); P(X &gt; Y): chance a run of X beats a run of Y, "
+        "ties half, averaged over tasks (Agarwal et al. 2021).</p>"
     )
 
 
@@ -220,6 +310,7 @@ def render(report, out: Path) -> str:
     sections = {
         "claims": ("The paper's claims", _claims(report)),
         "configurations": ("Configurations", _configurations(report)),
+        "criteria": ("Both solve criteria: survival and fixed-budget greedy success", _criteria(report)),
         "comparisons": ("Pairwise comparisons", _comparisons(report)),
         "trajectory-similarity": ("Trajectory similarity", _similarity(report)),
         "tuned": ("Tuned vs paper parameters", _tuned(report)),

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcq.metrics import summary_metrics
+from mcq.metrics import eval_metrics, summary_metrics
+from mcq.result import Evaluation
 from mcq.settings import Settings
 from mcq.statistics import UNSOLVED
 
@@ -57,10 +58,25 @@ class RunRecord:
     epsilons: np.ndarray
     tags: dict[str, str] = field(default_factory=dict)
     start_time: int = 0
+    evaluation: Evaluation | None = None  # from eval.npz (runs logged with eval.every > 0)
 
     def __post_init__(self):
         s = self.settings.run
         self.summary = summary_metrics(self.rewards, self.lengths, self.won, s.wins_to_solve)
+        if self.evaluation is not None:
+            e, ev = self.evaluation, self.settings.eval
+            self.summary.update(
+                eval_metrics(
+                    e.episodes,
+                    e.success,
+                    e.return_mean,
+                    self.won,
+                    s.wins_to_solve,
+                    ev.every,
+                    ev.threshold,
+                    ev.consecutive,
+                )
+            )
         self.config = config_of(self.settings)
 
     @property
@@ -76,6 +92,15 @@ class RunRecord:
         """Episode of the tenth win in a row, :data:`~mcq.statistics.UNSOLVED` if never."""
         return float(self.summary.get("episodes_to_solve", UNSOLVED))
 
+    @property
+    def episodes_to_robust_solve(self) -> float:
+        """The greedy criterion's solve (:func:`mcq.metrics.robust_solve`), UNSOLVED if never or not evaluated."""
+        return float(self.summary.get("episodes_to_robust_solve", UNSOLVED))
+
+    @property
+    def episodes_run(self) -> int:
+        return int(self.rewards.size)
+
 
 @dataclass
 class Configuration:
@@ -87,9 +112,9 @@ class Configuration:
     runs: list[RunRecord]
 
     def column(self, name: str) -> np.ndarray:
-        """A per-run number across seeds (``episodes_to_solve`` is inf when unsolved)."""
-        if name == "episodes_to_solve":
-            return np.array([r.episodes_to_solve for r in self.runs])
+        """A per-run number across seeds (episodes to solve, by either criterion, are inf when unsolved)."""
+        if name in ("episodes_to_solve", "episodes_to_robust_solve"):
+            return np.array([getattr(r, name) for r in self.runs])
         return np.array([r.summary[name] for r in self.runs], dtype=np.float64)
 
 

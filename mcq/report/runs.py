@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mcq.artifacts import read_episodes, read_q_table, read_trajectories
+from mcq.artifacts import read_episodes, read_evaluation, read_q_table, read_trajectories
 from mcq.report.records import RunRecord
 from mcq.result import RunResult
 from mcq.settings import settings_from_dict
@@ -100,6 +100,14 @@ class RunStore:
         cfg = yaml.safe_load(self.artifact(rid, "config.yaml").read_text())
         settings = settings_from_dict(cfg)
         ep = read_episodes(self.artifact(rid, "episodes.npz"))
+        evaluation = None
+        if settings.eval.every > 0:
+            from mlflow.exceptions import MlflowException
+
+            try:
+                evaluation = read_evaluation(self.artifact(rid, "eval.npz"))
+            except (MlflowException, OSError):  # logged before evaluation existed
+                evaluation = None
         return RunRecord(
             run_id=rid,
             settings=settings,
@@ -109,6 +117,7 @@ class RunStore:
             epsilons=np.asarray(ep["epsilon"], dtype=np.float64),
             tags=dict(run.data.tags),
             start_time=int(run.info.start_time or 0),
+            evaluation=evaluation,
         )
 
     def q_table(self, record: RunRecord):
