@@ -315,18 +315,10 @@ def survival_figure(curves, panels: Mapping[str, Sequence[Configuration]], label
             ax = axes[row, col]
             for i, c in enumerate(configs):
                 k = curves[(c.label, criterion)]
-                t = np.concatenate([[0.0], k.times])
-                ax.step(
-                    t, np.concatenate([[0.0], k.solved]), where="post", color=_color(i), label=str(c.config[label_key])
-                )
-                ax.fill_between(
-                    t,
-                    np.concatenate([[0.0], k.low]),
-                    np.concatenate([[0.0], k.high]),
-                    step="post",
-                    color=_color(i),
-                    alpha=0.12,
-                )
+                t = np.concatenate([[0.0], k.times, [k.horizon]])  # drawn from 0 to the horizon
+                solved, low, high = (np.concatenate([[0.0], y, y[-1:]]) for y in (k.solved, k.low, k.high))
+                ax.step(t, solved, where="post", color=_color(i), label=str(c.config[label_key]))
+                ax.fill_between(t, low, high, step="post", color=_color(i), alpha=0.12)
                 if np.isfinite(k.median):
                     ax.plot(k.median, 0.5, "o", color=_color(i), ms=4)
             ax.axhline(0.5, color="grey", lw=0.8, ls=":")
