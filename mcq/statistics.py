@@ -19,6 +19,7 @@ from scipy import stats
 
 __all__ = [
     "UNSOLVED",
+    "MIN_FOR_INTERVAL",
     "solve_values",
     "censored_quantiles",
     "bootstrap_mean_ci",
@@ -34,6 +35,10 @@ __all__ = [
 
 #: Episodes to solve of a run that did not solve: it ranks behind every solved run.
 UNSOLVED = np.inf
+
+#: Solved runs a bootstrap interval of their mean needs to be shown: BCa from fewer is noise
+#: dressed as precision (its acceleration and bias terms rest on a handful of values).
+MIN_FOR_INTERVAL = 5
 
 _SENTINEL = 1e300  # finite stand-in for inf while numpy interpolates quantiles
 
@@ -103,7 +108,7 @@ class ConfigStats:
     q25: float
     q75: float
     mean_solved: float  # mean episodes to solve of the solved runs
-    mean_ci: tuple[float, float]  # bootstrap 95% interval of that mean
+    mean_ci: tuple[float, float]  # bootstrap 95% interval of that mean (NaN below MIN_FOR_INTERVAL solved)
     best_streak_max: int  # longest run of wins in any seed
     best_streak_median: float
     mean_reward_before_solve: float  # mean over seeds of each run's mean reward up to solving
@@ -129,7 +134,9 @@ def config_stats(
         q25=float(q25),
         q75=float(q75),
         mean_solved=float(solved.mean()) if solved.size else float("nan"),
-        mean_ci=bootstrap_mean_ci(solved, confidence, seed=seed),
+        mean_ci=bootstrap_mean_ci(solved, confidence, seed=seed)
+        if solved.size >= MIN_FOR_INTERVAL
+        else (float("nan"), float("nan")),
         best_streak_max=int(streaks.max()) if streaks.size else 0,
         best_streak_median=float(np.median(streaks)) if streaks.size else float("nan"),
         mean_reward_before_solve=float(np.mean(mean_rewards_before_solve))

@@ -20,7 +20,8 @@ everything but their random streams, so their spread is what "no influence" look
 The modality effect is the mean distance between agents of different modalities relative to
 the mean distance between agents of the same modality (``excess``, 0 when modalities differ
 no more than seeds do), and a label-permutation test (the ANOSIM/PERMANOVA idea, via
-``scipy.stats.permutation_test``) says whether the excess could be chance.
+``scipy.stats.permutation_test``) says whether the excess could be chance; a bootstrap that
+resamples agents within each modality gives the excess a 95% interval.
 
 Pure functions of arrays: no MLflow, no files.
 """
@@ -75,6 +76,19 @@ class Similarity:
     excess: float  # pooled_between / pooled_within - 1
     p_value: float  # permutation test of pooled_between - pooled_within > 0
     n_resamples: int
+    excess_ci: tuple[float, float] = (float("nan"), float("nan"))  # stratified bootstrap 95% interval
+
+
+def _excess(d: np.ndarray, groups: Sequence[np.ndarray]) -> float:
+    """The excess over agents drawn (with repeats) from each group; a pair of one agent with itself is no pair."""
+    idx = np.concatenate(groups).astype(np.int64)
+    lab = np.concatenate([np.full(len(g), k) for k, g in enumerate(groups)])
+    iu = np.triu_indices(idx.size, k=1)
+    real = idx[iu[0]] != idx[iu[1]]
+    same = (lab[iu[0]] == lab[iu[1]]) & real
+    dist = d[idx[iu[0]], idx[iu[1]]]
+    pw, pb = dist[same].mean() if same.any() else np.nan, dist[~same & real].mean()
+    return float(pb / pw - 1.0) if pw > 0 else float("nan")
 
 
 def _split_means(d: np.ndarray, labels: np.ndarray) -> tuple[float, float]:
@@ -108,6 +122,7 @@ def similarity(hists: Mapping[str, Sequence[np.ndarray]], n_resamples: int = 999
         between[(a, b)] = float(d[np.ix_(ia, ib)].mean())
     pw, pb = _split_means(d, labels)
     p = float("nan")
+    excess_ci = (float("nan"), float("nan"))
     if len(names) >= 2 and all(len(hists[g]) >= 2 for g in names):
         samples = [np.flatnonzero(labels == k) for k in range(len(names))]
 
@@ -128,6 +143,18 @@ def similarity(hists: Mapping[str, Sequence[np.ndarray]], n_resamples: int = 999
             rng=np.random.default_rng(seed),
         )
         p = float(res.pvalue)
+        # How sure the excess is: agents resampled within each modality (scipy's bootstrap of
+        # several samples resamples each on its own), the distances looked up, not recomputed.
+        boot = stats.bootstrap(
+            samples,
+            lambda *g: _excess(d, g),
+            n_resamples=n_resamples,
+            method="percentile",
+            vectorized=False,
+            paired=False,
+            rng=np.random.default_rng(seed),
+        )
+        excess_ci = (float(boot.confidence_interval.low), float(boot.confidence_interval.high))
     excess = pb / pw - 1.0 if pw > 0 else (0.0 if pb == 0 else float("inf"))
     return Similarity(
         groups=names,
@@ -139,4 +166,5 @@ def similarity(hists: Mapping[str, Sequence[np.ndarray]], n_resamples: int = 999
         excess=float(excess),
         p_value=p,
         n_resamples=n_resamples,
+        excess_ci=excess_ci,
     )

@@ -174,6 +174,13 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     assert all(c["verdict"] in ("holds", "does not hold", "inconclusive") for c in report["claims"])
     assert claims["exp3-fm0-fewest-b8"]["verdict"] == "inconclusive"  # 3 seeds < the rules' minimum of 5
     assert claims["exp3-fm4-cannot-b8"]["verdict"] == "inconclusive"  # runs stopped at 120 episodes, not 10,000
+    assert claims["exp3-trajectories-b8"]["verdict"] == "inconclusive"  # min_seeds holds for this claim too
+    # both criteria side by side: every claim again under the greedy one, and the survival table
+    assert {c["id"] for c in report["claims_greedy"]} == set(claims)
+    assert {(r["modality"], r["criterion"]) for r in report["criteria"]["survival"]} == {
+        (m, c) for m in ("fm0", "fm2", "fm4") for c in ("streak", "greedy")
+    }
+    assert "survival.png" in figures
     # the trajectory measure: the solved agents of fm0 and fm2, with the between-seed yardstick
     sims = [s for s in report["similarity"] if s["scope"] == "all modalities"]
     solved = {m: sum(np.isfinite(direct[k]["e"]).sum() for k in direct if k[0] == m) for m in ("fm0", "fm2", "fm4")}

@@ -1,5 +1,7 @@
 """The report's pure parts: statistics over seeds, the trajectory measure, the claims' rules."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -31,16 +33,19 @@ def test_unsolved_runs_rank_last_in_the_quantiles():
 
 
 def test_config_stats_from_per_seed_numbers():
-    e = np.array([120.0, 80.0, INF, 100.0, 90.0])
-    s = config_stats(e, np.array([10, 10, 7, 10, 10]), np.array([-190.0, -180.0, -200.0, -185.0, -170.0]))
-    assert (s.n, s.n_solved, s.share_solved) == (5, 4, 0.8)
-    assert s.median == 100.0 and s.mean_solved == pytest.approx(97.5)
+    e = np.array([120.0, 80.0, INF, 100.0, 90.0, 110.0])
+    rewards = np.array([-190.0, -180.0, -200.0, -185.0, -170.0, -185.0])
+    s = config_stats(e, np.array([10, 10, 7, 10, 10, 10]), rewards)
+    assert (s.n, s.n_solved, s.share_solved) == (6, 5, 5 / 6)
+    assert s.median == 105.0 and s.mean_solved == pytest.approx(100.0)
     lo, hi = s.mean_ci
-    assert lo < 97.5 < hi
+    assert lo < 100.0 < hi
     ref = stats.bootstrap((e[np.isfinite(e)],), np.mean, n_resamples=2000, method="BCa", rng=np.random.default_rng(0))
     assert (lo, hi) == pytest.approx((ref.confidence_interval.low, ref.confidence_interval.high))
     assert (s.best_streak_max, s.best_streak_median) == (10, 10.0)
     assert s.mean_reward_before_solve == pytest.approx(-185.0)
+    four = config_stats(e[1:], np.full(5, 10), rewards[1:])  # 4 solved: no BCa interval is shown
+    assert four.n_solved == 4 and np.isnan(four.mean_ci).all() and four.mean_solved == pytest.approx(95.0)
     assert bootstrap_mean_ci(np.array([5.0])) != bootstrap_mean_ci(np.array([5.0]))  # NaNs: one value has no interval
     assert bootstrap_mean_ci(np.array([5.0, 5.0])) == (5.0, 5.0)
     assert share_ci(0, 20)[0] == 0.0 and share_ci(0, 20)[1] == pytest.approx(0.168, abs=1e-3)
@@ -127,3 +132,25 @@ def test_similarity_separates_modalities_only_when_they_differ():
     assert trajectories_alike(similarity(same, n_resamples=99), [], rules)[0] == HOLDS
     assert trajectories_alike(s, [], rules)[0] == FAILS
     assert trajectories_alike(None, ["fm3"], rules)[0] == INCONCLUSIVE
+    alike = similarity(same, n_resamples=99)
+    lo, hi = alike.excess_ci
+    assert lo <= alike.excess <= hi < rules.margin
+    # min_seeds applies as for every claim; the verdict names who was left out
+    verdict, measured = trajectories_alike(alike, ["fm3"], rules, {"fm0": 6, "fm1": 3})
+    assert verdict == INCONCLUSIVE and "fewer than 5 seeds: fm1" in measured and "left out" in measured
+    assert "fm3" in measured
+    assert trajectories_alike(alike, [], rules, {"fm0": 6, "fm1": 6})[0] == HOLDS
+    # an excess below the margin whose interval reaches past it does not hold yet
+    wide = dataclasses.replace(alike, excess=0.1, excess_ci=(-0.1, 0.4))
+    assert trajectories_alike(wide, [], rules)[0] == INCONCLUSIVE
+
+
+def test_a_two_level_trend_is_a_two_group_comparison():
+    rules = Rules()
+    x = np.repeat([10.0, 25.0], 6)
+    y = np.concatenate([np.arange(100.0, 106.0), np.arange(300.0, 306.0)])
+    verdict, measured = monotone(x, y, +1, "bins", rules, [6, 6])
+    assert verdict == HOLDS and "two-group comparison" in measured and "Spearman" not in measured
+    p = stats.mannwhitneyu(y[:6], y[6:], alternative="less").pvalue
+    assert f"p={p:.2g}" in measured
+    assert monotone(x, y, -1, "bins", rules, [6, 6])[0] == FAILS

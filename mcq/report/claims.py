@@ -10,17 +10,19 @@ or ``inconclusive``, never written by hand. The rules (all in :class:`Rules`):
   any other solves in significantly fewer than A; inconclusive otherwise (A ties with one).
 - *Larger P needs more (or fewer) episodes*: one-sided Spearman correlation of P with
   episodes to solve over all runs; holds when significant in the claimed direction, does not
-  hold when significant the other way, inconclusive otherwise.
+  hold when significant the other way, inconclusive otherwise. With only two levels of P there
+  is no trend, only two groups: a one-sided Mann-Whitney U of one level against the other.
 - *M cannot solve within 10,000 episodes*: holds when no seed solved within the horizon,
   does not hold when any did (one solving seed shows it can); inconclusive when the runs
   stopped before the horizon.
 - *Trajectories do not depend on the modality*: see :mod:`mcq.trajectory_similarity`; does
   not hold when the between-modality distance exceeds the between-seed yardstick by at
-  least ``margin`` and the permutation test is significant; holds when the excess is below
-  the margin ("little to no influence"); inconclusive otherwise.
+  least ``margin`` and the permutation test is significant; holds when the bootstrap 95%
+  interval of the excess lies wholly below the margin ("little to no influence");
+  inconclusive otherwise. The verdict names the modalities left out.
 
-Every rule first asks for enough data: ``min_seeds`` runs per configuration (and
-``min_solved`` solved agents per modality for trajectories), else inconclusive.
+Every rule first asks for enough data: ``min_seeds`` runs per configuration (the trajectory
+claim too, and ``min_solved`` solved agents per modality to take part in it), else inconclusive.
 Unsolved runs take part in the rank tests as slower than any solved run.
 
 Pure functions: no MLflow, no files.
@@ -117,19 +119,36 @@ def best_of(groups: Mapping[str, np.ndarray], best: str, rules: Rules) -> tuple[
 def monotone(
     x: np.ndarray, y: np.ndarray, direction: int, name: str, rules: Rules, counts: Sequence[int]
 ) -> tuple[str, str]:
-    """Verdict of 'larger ``name`` needs more (direction +1) or fewer (-1) episodes'."""
+    """Verdict of 'larger ``name`` needs more (direction +1) or fewer (-1) episodes'.
+
+    Over three or more levels a one-sided Spearman trend; over two levels there is no trend to
+    speak of, only two groups, so it is a one-sided Mann-Whitney U of the one against the other.
+    """
     if min(counts, default=0) < rules.min_seeds:
         return INCONCLUSIVE, f"fewer than {rules.min_seeds} runs for some {name}"
-    up = trend(x, y, "greater")
-    down = trend(x, y, "less")
     medians = ", ".join(f"{v:g}: {_med(y[x == v])}" for v in np.unique(x))
-    measured = f"medians by {name} {medians}; Spearman rho({name}, episodes to solve) = {up.rho:+.2f} over {up.n} runs"
-    claimed, other = (up, down) if direction > 0 else (down, up)
-    measured += f", one-sided p={_p(claimed.p_value)}"
-    if np.isfinite(claimed.p_value) and claimed.p_value < rules.alpha:
+    levels = np.unique(x)
+    if levels.size == 2:
+        lo, hi = y[x == levels[0]], y[x == levels[1]]
+        sooner, later = (lo, hi) if direction > 0 else (hi, lo)  # the claim: ``sooner`` solves sooner
+        claimed, other = compare(sooner, later, "less").p_value, compare(later, sooner, "less").p_value
+        measured = (
+            f"medians by {name} {medians}; two levels, so a two-group comparison: one-sided Mann-Whitney U "
+            f"of {name} {levels[0]:g} vs {levels[1]:g}, p={_p(claimed)}"
+        )
+    else:
+        up = trend(x, y, "greater")
+        down = trend(x, y, "less")
+        measured = (
+            f"medians by {name} {medians}; Spearman rho({name}, episodes to solve) = {up.rho:+.2f} over {up.n} runs"
+        )
+        claimed_t, other_t = (up, down) if direction > 0 else (down, up)
+        claimed, other = claimed_t.p_value, other_t.p_value
+        measured += f", one-sided p={_p(claimed)}"
+    if np.isfinite(claimed) and claimed < rules.alpha:
         return HOLDS, measured
-    if np.isfinite(other.p_value) and other.p_value < rules.alpha:
-        return FAILS, measured + f" (the other way p={_p(other.p_value)})"
+    if np.isfinite(other) and other < rules.alpha:
+        return FAILS, measured + f" (the other way p={_p(other)})"
     return INCONCLUSIVE, measured
 
 
@@ -155,18 +174,30 @@ def cannot_solve(
     return HOLDS, measured
 
 
-def trajectories_alike(sim: Similarity | None, excluded: Sequence[str], rules: Rules) -> tuple[str, str]:
-    """Verdict of 'the learned trajectories do not depend on the modality'."""
+def trajectories_alike(
+    sim: Similarity | None, excluded: Sequence[str], rules: Rules, seeds: Mapping[str, int] | None = None
+) -> tuple[str, str]:
+    """Verdict of 'the learned trajectories do not depend on the modality'.
+
+    Holds only when the whole bootstrap 95% interval of the excess lies below the margin;
+    does not hold when the excess reaches the margin and the permutation test is significant.
+    Like every claim it needs ``min_seeds`` runs of each modality compared (``seeds``).
+    """
     note = f"; left out (fewer than {rules.min_solved} solved): {', '.join(excluded)}" if excluded else ""
     if sim is None or len(sim.groups) < 2:
         return INCONCLUSIVE, "fewer than two modalities with enough solved agents" + note
+    lo, hi = sim.excess_ci
     measured = (
         f"JS distance between modalities {sim.pooled_between:.3f} vs between seeds {sim.pooled_within:.3f} "
-        f"(excess {sim.excess:+.0%}, permutation p={_p(sim.p_value)}) over {', '.join(sim.groups)}" + note
+        f"(excess {sim.excess:+.0%}, 95% CI {lo:+.0%} to {hi:+.0%}, permutation p={_p(sim.p_value)}) "
+        f"over {', '.join(sim.groups)}" + note
     )
-    if sim.excess < rules.margin:
+    few = [g for g in sim.groups if seeds is not None and seeds.get(g, 0) < rules.min_seeds]
+    if few:
+        return INCONCLUSIVE, measured + f"; fewer than {rules.min_seeds} seeds: {', '.join(few)}"
+    if np.isfinite(hi) and hi < rules.margin:
         return HOLDS, measured
-    if np.isfinite(sim.p_value) and sim.p_value < rules.alpha:
+    if sim.excess >= rules.margin and np.isfinite(sim.p_value) and sim.p_value < rules.alpha:
         return FAILS, measured
     return INCONCLUSIVE, measured
 
@@ -174,9 +205,9 @@ def trajectories_alike(sim: Similarity | None, excluded: Sequence[str], rules: R
 # --- the paper's claims, per experiment --------------------------------------------------
 
 _BEST = "one-sided Mann-Whitney vs each other, Holm, alpha {a}"
-_TREND = "one-sided Spearman, alpha {a}"
+_TREND = "one-sided Spearman (two levels: one-sided Mann-Whitney U), alpha {a}"
 _CANNOT = "holds iff no seed solved within {h} episodes"
-_TRAJ = "excess < {m:.0%} holds; >= {m:.0%} with permutation p < {a} does not"
+_TRAJ = "95% CI of the excess below {m:.0%} holds; excess >= {m:.0%} with permutation p < {a} does not"
 
 
 #: The two solve criteria every claim is judged under: the paper's streak, and greedy evaluation.
@@ -326,6 +357,7 @@ def paper_claims(
                 )
         for b in _bins_levels(configs):
             sim, excluded = (similarity or {}).get(b, (None, ()))
+            seeds = {str(c.config["modality"]): len(c.runs) for c in configs if str(c.config["bins"]) == b}
             out.append(
                 _claim(
                     f"exp3-trajectories-b{b}",
@@ -333,7 +365,7 @@ def paper_claims(
                     f"Trajectories do not depend on the modality ({b} bins)",
                     "'little to no influence on the state-space trajectory' (FM0-FM3, Fig. 10)",
                     _TRAJ.format(m=rules.margin, a=a),
-                    trajectories_alike(sim, excluded, rules),
+                    trajectories_alike(sim, excluded, rules, seeds),
                 )
             )
         levels = _bins_levels(configs)
