@@ -154,3 +154,14 @@ def test_a_two_level_trend_is_a_two_group_comparison():
     p = stats.mannwhitneyu(y[:6], y[6:], alternative="less").pvalue
     assert f"p={p:.2g}" in measured
     assert monotone(x, y, -1, "bins", rules, [6, 6])[0] == FAILS
+
+
+def test_the_position_only_energy_bound_is_computed_from_the_constants():
+    from mcq.mountain_car import FORCE, GOAL_POSITION, GRAVITY, RESET_HIGH, RESET_LOW
+    from mcq.report.position_only import position_only_bound
+
+    b = position_only_bound()
+    assert b.gain_max == pytest.approx(FORCE * (GOAL_POSITION - RESET_LOW))
+    assert b.need_min == pytest.approx(GRAVITY / 3 * (np.sin(3 * GOAL_POSITION) - np.sin(3 * RESET_HIGH)))
+    assert 0.6 < b.ratio < 0.7  # no start position lets a position-only policy pay for the climb
+    assert "67%" in b.text()

@@ -255,7 +255,11 @@ def build_report(
         figs.append(
             Figure(
                 _save(
-                    rf.reward_figure(panels, "decay", f"{experiment}: mean reward per episode per decay"),
+                    rf.reward_figure(
+                        panels,
+                        "decay",
+                        f"{experiment}: mean reward per episode per decay, over the seeds still training",
+                    ),
                     out,
                     "fig6_reward.png",
                 ),
@@ -279,7 +283,11 @@ def build_report(
         figs.append(
             Figure(
                 _save(
-                    rf.reward_figure(panels, "modality", f"{experiment}: mean reward per episode per modality"),
+                    rf.reward_figure(
+                        panels,
+                        "modality",
+                        f"{experiment}: mean reward per episode per modality, over the seeds still training",
+                    ),
                     out,
                     "fig8_reward.png",
                 ),

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mcq.report.position_only import position_only_bound
 from mcq.report.records import Configuration
 from mcq.statistics import compare, holm, trend
 from mcq.trajectory_similarity import Similarity
@@ -336,7 +337,11 @@ def paper_claims(
             )
         for m, paper in (
             ("fm4", "FM4 'failed to solve ten consecutive runs in the first 10,000 episodes', best streak 7"),
-            ("fm4_paper", "the same result, measured on the paper code's FM4 (velocity squeezed into x's bounds)"),
+            (
+                "fm4_paper",
+                "the same result, measured on the paper code's FM4; fm4_paper reproduces its channel defect only "
+                "(velocity seen through x's bounds), not its goal-step bootstrap nor its unclipped bins",
+            ),
         ):
             for b in _bins_levels(configs):
                 cs = [c for c in configs if c.config["modality"] == m and str(c.config["bins"]) == b]
@@ -345,6 +350,9 @@ def paper_claims(
                 e = np.concatenate([c.column(CRITERIA[criterion]) for c in cs])
                 streaks = np.concatenate([c.column("max_win_streak") for c in cs])
                 max_ep = min(int(c.config["max_episodes"]) for c in cs)
+                verdict, measured = cannot_solve(e, max_ep, rules, streaks)
+                if m == "fm4":  # why, computed: a position-only policy lacks the energy (mcq/report/position_only.py)
+                    measured += "; " + position_only_bound().text()
                 out.append(
                     _claim(
                         f"exp3-{m}-cannot-b{b}",
@@ -352,7 +360,7 @@ def paper_claims(
                         f"{m} cannot solve ten in a row within 10,000 episodes ({b} bins)",
                         paper,
                         _CANNOT.format(h=rules.horizon),
-                        cannot_solve(e, max_ep, rules, streaks),
+                        (verdict, measured),
                     )
                 )
         for b in _bins_levels(configs):
