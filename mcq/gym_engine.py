@@ -62,6 +62,8 @@ def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -
     snapshot_at = set(s_run.snapshot_episodes)
     rec_eps, rec_x, rec_v, rec_a, rec_off = [], [], [], [], [0]
 
+    if schedule.enabled:  # load the evaluation's compiled lookup outside the timed loop (it reads, never writes)
+        greedy_lookup(table.dense, table.keys, table.values, 0, table.key, table.q_low, table.q_high)
     epsilon = s_agent.epsilon
     streak = 0
     stop_streak = s_run.wins_to_solve  # NEVER once the streak solved a run whose rule is not 'streak'
