@@ -1,9 +1,6 @@
-# Greedy evaluation during training (mcq/settings.py EvalSettings): every `every` episodes the
-# current table is played greedily, without learning or exploring, from the same `starts` start
-# states (MountainCar-v0's first resets after seeding it with `seed`) for every agent and seed.
-# The defaults cost about as much as the training of the default run (python -m mcq.bench).
-every: 100          # episodes between evaluations; 0 turns evaluation off
-starts: 100         # start states per evaluation
-seed: 1000000       # environment seed of the start states
-threshold: 0.9      # share of starts reaching the goal that makes an evaluation successful
-consecutive: 3      # successful evaluations in a row that count as a robust solve
+# Greedy evaluation during training, at the schema's defaults (mcq/settings.py, EvalSettings):
+# every 100 episodes the current table is played greedily, without learning or exploring, from
+# the same 100 start states for every agent and seed; 0.9 of them reaching the goal three
+# evaluations in a row is a robust solve. The defaults cost 0.4-0.85x the training time
+# (python -m mcq.bench). Override any key, e.g. eval.every=0 (off) or eval.starts=50.
+{}
