@@ -35,6 +35,8 @@ __all__ = [
     "AgentSettings",
     "RunSettings",
     "TrackingSettings",
+    "SolveRule",
+    "EvalSettings",
     "Settings",
     "settings_from_dict",
     "settings_from_config",
@@ -82,6 +84,15 @@ class Engine(StrEnum):
     """The whole loop in one compiled kernel (bit-identical to gym)."""
     gym = "gym"
     """The reference loop around the Gymnasium environment object."""
+
+
+class SolveRule(StrEnum):
+    streak = "streak"
+    """``run.wins_to_solve`` wins in a row while exploring (the paper's rule)."""
+    greedy = "greedy"
+    """``eval.consecutive`` greedy evaluations in a row at or above ``eval.threshold``."""
+    none = "none"
+    """No early stop: train the whole budget."""
 
 
 class TableKind(StrEnum):
@@ -311,6 +322,9 @@ class RunSettings(_Section):
     """Keep the trajectory of every k-th episode (and of the last one)."""
     snapshot_episodes: tuple[int, ...] = (400, 800, 1200)
     """Episodes after which a copy of the Q-table is kept for the figures (those past the run are dropped)."""
+    solve_rule: SolveRule = SolveRule.streak
+    """When the run stops before ``max_episodes``: 'streak' (the paper's), 'greedy' (needs
+    ``eval.every`` > 0) or 'none' (train the whole budget)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -348,6 +362,35 @@ class TrackingSettings(_Section):
         self.tags = {str(k): str(v) for k, v in (self.tags or {}).items()}
 
 
+# --- greedy evaluation (issue 12) ------------------------------------------------------------
+
+
+@dataclass
+class EvalSettings(_Section):
+    """Greedy evaluation during training: no learning, no exploration, the same starts for every agent.
+
+    Ten wins in a row while exploring (the paper's criterion) says little about the policy that was
+    learned; playing the table greedily from fixed starts says what it does (mcq/evaluation.py).
+    """
+
+    _key: ClassVar[str] = "eval"
+    every: int = ranged(100, 0)
+    """Episodes between two evaluations (after episodes every, 2 * every, ...); 0 turns evaluation off.
+    The table is also evaluated after the streak solve and after the run's last episode."""
+    starts: int = ranged(100, 1)
+    """Start states of an evaluation: MountainCar-v0's first ``starts`` resets after seeding it with
+    ``seed``, the same for every agent, seed, modality and evaluation."""
+    seed: int = ranged(1_000_000, 0)
+    """Environment seed of the start states (far from the training seeds 0, 1, ...)."""
+    threshold: float = ranged(0.9, 0.0, 1.0)
+    """Share of starts reaching the goal that makes an evaluation successful."""
+    consecutive: int = ranged(3, 1)
+    """Successful scheduled evaluations in a row that make a robust solve."""
+
+
+# ---------------------------------------------------------------------------------------------
+
+
 @dataclass
 class Settings(_Section):
     """One training run, checked. ``seeds`` belongs to the experiment overlays' sweeps."""
@@ -360,6 +403,7 @@ class Settings(_Section):
     engine: Engine = Engine.fast
     """'fast' (the compiled kernel) or 'gym' (the reference loop around the Gymnasium object)."""
     tracking: TrackingSettings = field(default_factory=TrackingSettings)
+    eval: EvalSettings = field(default_factory=EvalSettings)
     seeds: Optional[int] = ranged(None, 1)  # noqa: UP045 -- OmegaConf 2.3 reads Optional, not int | None
     """Seeds per configuration, set by an experiment overlay only (its sweep runs run.seed over
     range(0, seeds)); null elsewhere."""
@@ -383,6 +427,8 @@ class Settings(_Section):
                 list(values),
                 f"{self.n_states} cells overflow a 64-bit state index; allowed: fewer bins",
             )
+        if self.run.solve_rule == SolveRule.greedy and self.eval.every == 0:
+            raise ConfigError("run.solve_rule", "greedy", "allowed only with eval.every > 0; or streak, none")
         a = self.agent
         if a.table == TableKind.dense and dense_bytes(self.n_states) > a.max_table_mb * 2**20:
             need = dense_bytes(self.n_states) / 2**20

@@ -52,6 +52,8 @@ def report(s: ReportSettings) -> int:
         return fail("mcq.report", exc, EXIT_BAD_INPUT)
     for c in result.claims:
         print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
+    for c in getattr(result, "claims_greedy", []):
+        print(f"mcq.report: [greedy criterion: {c.verdict}] {c.statement}: {c.measured}")
     if s.log:
         rid = log_report(uri, s.tracking.experiment, result, Path(s.out))
         print(f"mcq.report: logged as MLflow run {rid} in experiment '{s.tracking.experiment}' at {uri}")
