@@ -67,12 +67,45 @@ def _raise_terminated(signum, frame) -> None:
 
 
 def install() -> None:
-    """Make SIGTERM raise :class:`Terminated` and SIGINT ``KeyboardInterrupt`` (main thread only)."""
+    """Make SIGTERM raise :class:`Terminated` and SIGINT ``KeyboardInterrupt`` (main thread only).
+
+    Also hooks :func:`sys.unraisablehook`: a signal that lands while a finalizer runs (a
+    ``__del__``, a weakref callback during garbage collection) raises there, where Python can
+    only print "Exception ignored" with a traceback and drop it, so the command would go on.
+    The hook delivers such a signal again instead, to be raised in the code that was running.
+    """
     if threading.current_thread() is not threading.main_thread():
         return
     signal.signal(signal.SIGTERM, _raise_terminated)
     if signal.getsignal(signal.SIGINT) is signal.SIG_DFL:  # a parent reset it; ignored (nohup) stays so
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    if sys.unraisablehook is not _redeliver:
+        _previous_hook.append(sys.unraisablehook)
+        sys.unraisablehook = _redeliver
+
+
+_previous_hook: list = []
+_redelivered: list[int] = []
+
+REDELIVER_SECONDS = 0.01
+"""Delay before a signal dropped in a finalizer is raised again."""
+
+
+def _raise_redelivered(signum, frame) -> None:
+    if _redelivered:
+        signal.raise_signal(_redelivered.pop())  # the handler of the original signal raises here
+
+
+def _redeliver(unraisable) -> None:
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        # Raised again by SIGALRM 10 ms from now, once the main thread is back in its own code:
+        # any Python call from here (raise_signal, os.kill, a thread) would run the handler
+        # at once, inside this hook, where it would be dropped again.
+        _redelivered.append(signal_number(unraisable.exc_value))
+        signal.signal(signal.SIGALRM, _raise_redelivered)
+        signal.setitimer(signal.ITIMER_REAL, REDELIVER_SECONDS)
+        return
+    (_previous_hook[-1] if _previous_hook else sys.__unraisablehook__)(unraisable)
 
 
 def signal_number(exc: BaseException) -> int:

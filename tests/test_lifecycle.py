@@ -55,6 +55,32 @@ def test_a_signal_inside_deferred_is_delivered_at_its_end():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_a_signal_that_lands_in_a_finalizer_is_raised_again_in_the_code_that_was_running():
+    import weakref
+
+    from mcq.signals import install
+
+    install()
+
+    class Obj:
+        pass
+
+    fired = []
+
+    def finalizer(ref):  # as SQLAlchemy's weakref callbacks during garbage collection
+        if not fired:
+            fired.append(1)
+            signal.raise_signal(signal.SIGINT)  # Python can only drop an exception raised here
+
+    objs = [Obj() for _ in range(3)]
+    refs = [weakref.ref(o, finalizer) for o in objs]
+    with pytest.raises(KeyboardInterrupt):
+        del objs
+        for _ in range(200):
+            time.sleep(0.01)
+    assert fired and len(refs) == 3
+
+
 def test_a_worker_stops_at_its_next_chunk_when_the_main_thread_is_interrupted():
     chunks = []
 
