@@ -29,11 +29,33 @@ _PARAM_BATCH = 100
 
 
 def run_name(s: Settings) -> str:
-    """Readable, deterministic run name: modality, key parameters, seed."""
-    b = s.discretizer.bins
-    bins = str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))
-    a = s.agent
-    return f"{s.modality.label}-b{bins}-a{a.alpha:g}-g{a.gamma:g}-d{a.epsilon_decay:g}-s{s.run.seed}"
+    """Short, deterministic run name leading with what tells runs apart: seed, modality, then
+    only the learning parameters that differ from their defaults (``s3-fm3``, ``s0-fm0-b25-a0.2``).
+
+    The MLflow UI cuts names at about 25 characters, so the seed goes first; every parameter
+    is in the run's params anyway.
+    """
+    from mcq.settings import AgentSettings, DiscretizerSettings
+
+    def bins(b) -> str:
+        return str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))
+
+    a, d = s.agent, AgentSettings()
+    parts = [f"s{s.run.seed}", s.modality.label]
+    if bins(s.discretizer.bins) != bins(DiscretizerSettings().bins):
+        parts.append(f"b{bins(s.discretizer.bins)}")
+    for code, key in (
+        ("a", "alpha"),
+        ("g", "gamma"),
+        ("e", "epsilon"),
+        ("d", "epsilon_decay"),
+        ("emin", "epsilon_min"),
+    ):
+        if getattr(a, key) != getattr(d, key):
+            parts.append(f"{code}{getattr(a, key):g}")
+    if tuple(a.q_init) != tuple(d.q_init):
+        parts.append("q" + "~".join(f"{q:g}" for q in a.q_init))
+    return "-".join(parts)
 
 
 _GIT: list[str | None] = []
@@ -73,15 +95,23 @@ def artifact_root(uri: str) -> str | None:
 
 
 def experiment_id(client, name: str, uri: str) -> str:
+    """Id of experiment ``name``, created with its kind and description (``mcq.experiment_notes``),
+    which an existing experiment gets too where it lacks them (a note edited in the UI is kept)."""
     from mlflow.exceptions import MlflowException
 
+    from mcq.experiment_notes import experiment_tags
+
+    tags = experiment_tags(name)
     exp = client.get_experiment_by_name(name)
-    if exp is not None:
-        return exp.experiment_id
-    try:
-        return client.create_experiment(name, artifact_location=artifact_root(uri))
-    except MlflowException:  # created meanwhile by a parallel worker
-        return client.get_experiment_by_name(name).experiment_id
+    if exp is None:
+        try:
+            return client.create_experiment(name, artifact_location=artifact_root(uri), tags=tags)
+        except MlflowException:  # created meanwhile by a parallel worker
+            exp = client.get_experiment_by_name(name)
+    for key, value in tags.items():
+        if key not in exp.tags:
+            client.set_experiment_tag(exp.experiment_id, key, value)
+    return exp.experiment_id
 
 
 class RunTracker:

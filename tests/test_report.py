@@ -184,6 +184,7 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     client = MlflowClient(store[1])
     ids = [e.experiment_id for e in client.search_experiments()]
     (run,) = client.search_runs(ids, "tags.report_of = 'exp3'")
+    assert client.get_experiment(run.info.experiment_id).name == "mcq-reports"  # apart from the training runs
     names = {a.path for a in client.list_artifacts(run.info.run_id, "report")}
     assert {"report/index.html", "report/report.json", "report/figures"} <= names
     assert run.data.tags["claim.exp3-fm0-fewest-b8"] == "inconclusive"

@@ -8,8 +8,9 @@ from mlflow.tracking import MlflowClient
 
 from mcq.artifacts import read_episodes, read_q_table, read_trajectories
 from mcq.cli import tracked_run
+from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND
 from mcq.settings import settings_from_dict
-from mcq.tracking import RunTracker
+from mcq.tracking import RunTracker, experiment_id, run_name
 
 
 def _run(compose, uri, *overrides):
@@ -30,7 +31,7 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
     client = MlflowClient(mlflow_uri)
     run = client.get_run(run_id)
     assert run.info.status == "FINISHED"
-    assert run.info.run_name == "fm0-b10-a0.1-g0.95-d0.35-s0"
+    assert run.info.run_name == "s0-fm0"
     p = run.data.params
     assert p["agent.alpha"] == "0.1" and p["modality.name"] == "fm0" and p["run.max_episodes"] == "60"
     assert p["modality.channels"] == "[x, v]" and p["engine"] == "gym"
@@ -108,3 +109,30 @@ def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
     hist = client.get_metric_history(run_id, "episode_reward")
     assert [m.step for m in hist] == [5, 10, 15, 20]
     assert [m.value for m in hist] == result.rewards[4::5].tolist()
+
+
+def test_run_names_lead_with_seed_and_modality_and_show_only_changed_parameters(compose):
+    def name(*overrides):
+        return run_name(settings_from_dict(compose(*overrides)))
+
+    assert name() == "s0-fm0"
+    assert name("run.seed=7", "modality=fm3", "agent.alpha=0.2") == "s7-fm3-a0.2"
+    assert name("run.seed=12", "discretizer.bins=25", "agent.epsilon_decay=0.9") == "s12-fm0-b25-d0.9"
+    assert name("modality.channels=[x,dv]", "discretizer.bins=[20,10]") == "s0-x+dv-b20x10"
+    assert name("run.max_episodes=50") == "s0-fm0"  # run length is not a learning parameter
+    assert name("run.seed=3") != name("run.seed=4")
+
+
+def test_experiments_say_they_hold_training_runs_and_what_to_show(mlflow_uri):
+    client = MlflowClient(mlflow_uri)
+    for exp_name, metric in (("mcq", "episodes_to_solve"), ("mcq-reports", "claims_holds"), ("other", "solved")):
+        exp = client.get_experiment(experiment_id(client, exp_name, mlflow_uri))
+        assert exp.tags[KIND_TAG] == TRAINING_KIND
+        assert metric in exp.tags[NOTE_TAG]
+    # an existing experiment without them gets them; a note a person edited is kept
+    bare = client.create_experiment("bare")
+    assert experiment_id(client, "bare", mlflow_uri) == bare
+    assert client.get_experiment(bare).tags[KIND_TAG] == TRAINING_KIND
+    client.set_experiment_tag(bare, NOTE_TAG, "my own words")
+    experiment_id(client, "bare", mlflow_uri)
+    assert client.get_experiment(bare).tags[NOTE_TAG] == "my own words"

@@ -6,7 +6,7 @@ Arguments are ``key=value`` like the training command's overrides:
 - ``study``: instead of ``experiment``, an Optuna study's name (e.g. ``tuned-fm3``);
 - ``tracking.uri``: the MLflow store (default as for runs: ``$MLFLOW_TRACKING_URI`` or
   ``sqlite:///mlflow.db`` in the current folder);
-- ``tracking.experiment``: the MLflow experiment the report's own run goes to (``mcq``);
+- ``tracking.experiment``: the MLflow experiment the report's own run goes to (``mcq-reports``);
 - ``out``: the folder to write (``reports/<experiment>`` or ``reports/study-<name>``);
 - ``seed``: the seed of the run drawn in Figs. 2-3 (default: the smallest);
 - ``log``: log the report to MLflow as well (``true``).
@@ -31,7 +31,7 @@ def parse_args(argv: list[str]):
 
     args = {
         "tracking.uri": os.environ.get("MLFLOW_TRACKING_URI", "sqlite:///mlflow.db"),
-        "tracking.experiment": "mcq",
+        "tracking.experiment": "mcq-reports",
         "log": "true",
     }
     for a in argv:
