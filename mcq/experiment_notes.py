@@ -5,7 +5,8 @@ experiment tag ``mlflow.experimentKind`` is how the MLflow UI records that (its 
 type" selector writes it), so mcq sets it on every experiment it creates or opens. MLflow
 3.18's UI, though, follows its browser-wide "GenAI / Machine learning" switch (and a
 ``?workflowType=machine_learning`` in the address) before the tag; the README says where to
-click. The description (``mlflow.note.content``, shown above the runs table) tells a
+click. The description (``mlflow.note.content``, shown above the runs table; its first line, plain
+text, is the experiment list's *Description* column) tells a
 person what the runs hold and which columns to add, since the UI shows no metric columns
 by default.
 """
@@ -20,7 +21,7 @@ NOTE_TAG = "mlflow.note.content"
 TRAINING_KIND = "custom_model_development"
 
 _TRAINING = """\
-**mcq training runs** (`python -m mcq`): tabular Q-learning on MountainCar-v0, one run per
+Training runs of mcq (python -m mcq): tabular Q-learning on MountainCar-v0, one run per
 configuration and seed, named `s<seed>-<modality>` plus the learning parameters that differ from
 the defaults (`s3-fm3-a0.2`: seed 3, FM3, alpha 0.2).
 
@@ -33,7 +34,7 @@ the defaults (`s3-fm3-a0.2`: seed 3, FM3, alpha 0.2).
 """
 
 _STUDIES = """\
-**mcq Optuna studies** (`python -m mcq.study`): one parent run per study (tag `mcq.kind=study`)
+Optuna studies of mcq (python -m mcq.study): one parent run per study (tag `mcq.kind=study`)
 with one nested child run per trial (expand the parent's row to see them).
 
 - Add as columns: metrics `objective`, `best_value`, `paper_value`, `n_complete`, `n_pruned`;
@@ -42,7 +43,7 @@ with one nested child run per trial (expand the parent's row to see them).
 """
 
 _REPORTS = """\
-**mcq reports** (`python -m mcq.report`): one run per report, kept apart from the training runs
+Reports of mcq (python -m mcq.report): one run per report, kept apart from the training runs
 it read. Its *Artifacts* hold `report/index.html` (the page, figures embedded), `report/figures/`
 and `report/report.json`.
 
@@ -51,7 +52,7 @@ and `report/report.json`.
 """
 
 _OTHER = """\
-**Runs written by mcq** (tabular Q-learning on MountainCar-v0). Training runs are named
+Runs written by mcq (tabular Q-learning on MountainCar-v0). Training runs are named
 `s<seed>-<modality>` plus the parameters that differ from the defaults; add the metrics
 `solved`, `episodes_to_solve` and `mean_reward_before_solve` as columns (*Columns* button).
 """

@@ -1,0 +1,120 @@
+"""What the MLflow UI is served for a store written by mcq, read through a real ``mlflow server``'s REST API.
+
+The store holds two seeds of two modalities and the report of them; the server runs on a free
+loopback port against it, as ``mlflow ui`` would (the UI reads exactly these endpoints).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+
+import pytest
+
+from mcq.cli import main as mcq_main
+from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND
+from mcq.report.__main__ import main as report_main
+
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ui")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    mp = pytest.MonkeyPatch()
+    mp.chdir(root)
+    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
+    overrides = ["run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=30", "run.snapshot_episodes=[10]"]
+    assert mcq_main(["-m", *overrides, "+tracking.tags.experiment=ui", f"tracking.uri={uri}"]) == 0
+    assert report_main(["experiment=ui", f"tracking.uri={uri}", f"out={root / 'report'}"]) == 0
+    mp.undo()
+    port = _free_port()
+    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri]
+    cmd += ["--host", "127.0.0.1", "--port", str(port), "--workers", "1"]
+    log = open(root / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
+    proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            assert proc.poll() is None, (root / "server.log").read_text()
+            assert time.monotonic() < deadline, "mlflow server did not answer /health within 120 s"
+            time.sleep(0.3)
+        yield base
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        log.close()
+
+
+def _get(base, route, **query):
+    with urllib.request.urlopen(f"{base}{route}?{urllib.parse.urlencode(query)}", timeout=30) as r:
+        return r.headers.get("Content-Type", ""), r.read()
+
+
+def _api(base, endpoint, body=None, **query):
+    if body is None:
+        return json.loads(_get(base, f"/api/2.0/mlflow/{endpoint}", **query)[1])
+    req = urllib.request.Request(
+        f"{base}/api/2.0/mlflow/{endpoint}", json.dumps(body).encode(), {"Content-Type": "application/json"}
+    )
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def _experiment(base, name):
+    exp = _api(base, "experiments/get-by-name", experiment_name=name)["experiment"]
+    return exp["experiment_id"], {t["key"]: t["value"] for t in exp.get("tags", [])}
+
+
+def _runs(base, exp_id):
+    return _api(base, "runs/search", {"experiment_ids": [exp_id], "max_results": 100})["runs"]
+
+
+def test_the_ui_is_served_training_runs_apart_from_reports_with_png_figures(server):
+    train_id, tags = _experiment(server, "mcq")
+    assert tags[KIND_TAG] == TRAINING_KIND  # a training experiment, not a GenAI one
+    assert "episodes_to_solve" in tags[NOTE_TAG]  # the description names the columns to add
+    runs = _runs(server, train_id)
+    names = sorted(r["info"]["run_name"] for r in runs)
+    assert names == ["s0-fm0", "s0-fm3", "s1-fm0", "s1-fm3"]  # seed and modality first, told apart
+    assert all(r["info"]["status"] == "FINISHED" for r in runs)
+    assert not any(t["key"] == "mcq.kind" for r in runs for t in r["data"].get("tags", []))
+
+    report_id, report_tags = _experiment(server, "mcq-reports")
+    assert report_id != train_id and report_tags[KIND_TAG] == TRAINING_KIND and "claims_holds" in report_tags[NOTE_TAG]
+    (report,) = _runs(server, report_id)
+    assert {"key": "report_of", "value": "ui"} in report["data"]["tags"]
+
+    # the figures the run page shows, fetched as the UI fetches them
+    run_id = next(r["info"]["run_id"] for r in runs if r["info"]["run_name"] == "s1-fm3")
+    listed = _api(server, "artifacts/list", run_id=run_id, path="figures")["files"]
+    pngs = sorted(f["path"] for f in listed)
+    assert pngs == [f"figures/{n}.png" for n in ("epsilon", "q_table_evolution", "reward", "trajectories")]
+    for path in pngs:
+        kind, body = _get(server, "/get-artifact", path=path, run_uuid=run_id)
+        assert kind.startswith("image/png") and body[:8] == b"\x89PNG\r\n\x1a\n", (path, kind)
