@@ -21,6 +21,7 @@ __all__ = [
     "CHANNELS",
     "MODALITIES",
     "BOUNDS_MODES",
+    "UNITS",
     "channel_ids",
     "channel_bounds",
     "channel_values",
@@ -58,6 +59,18 @@ _PAPER = {
     "dv": (-2 * MAX_SPEED, 2 * MAX_SPEED),
 }
 BOUNDS_MODES: dict[str, dict[str, tuple[float, float]]] = {"physical": _PHYSICAL, "paper": _PAPER}
+
+#: Each channel's unit, for axis labels. MountainCar measures position in a unit of its own
+#: and time in steps: a velocity, and one step's change of position, is position units per
+#: step; one step's change of velocity is position units per step squared.
+UNITS: dict[str, str] = {
+    "x": "position units",
+    "v": "position units / step",
+    "x_prev": "position units",
+    "v_prev": "position units / step",
+    "dx": "position units / step",
+    "dv": "position units / step²",
+}
 
 
 def channel_ids(channels) -> np.ndarray:

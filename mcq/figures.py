@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from mcq.channels import UNITS  # noqa: E402
 from mcq.metrics import episodes_to_solve, window_stats  # noqa: E402
 from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
 from mcq.projection import project_xv  # noqa: E402
@@ -21,102 +22,162 @@ from mcq.result import RunResult  # noqa: E402
 
 __all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "run_figures"]
 
-ACTION_NAMES = ("0: left", "1: none", "2: right")
-_ACTION_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange"])
+ACTIONS = ("left", "none", "right")
+_NOT_VISITED = "not visited"
+# the greedy map's categories: the three actions, then cells no visited state falls in
+_GREEDY_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange", "white"])
+#: Trajectories drawn per panel at most: more lines than this cannot be told apart.
+MAX_LINES = 12
+
+
+def _axis_label(channel: str) -> str:
+    return f"{channel} ({UNITS[channel]})"
 
 
 def q_table_figure(result: RunResult) -> plt.Figure:
-    """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot."""
+    """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot.
+
+    The greedy map marks cells no visited state falls in as "not visited": their values are
+    still the random initial ones, so their argmax is noise, not a choice the agent learned.
+    """
     s = result.settings
     low, high = s.channel_bounds()
     tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
-    # A fixed layout: the constrained layout engine doubled the figure's cost, and every run draws it.
+    # A fixed layout, in inches: the constrained layout engine doubled the figure's cost, and
+    # every run draws it. Margins stay the same whatever the number of rows, so the title
+    # never meets the top row's panel titles.
     rows = len(tables)
-    fig, axes = plt.subplots(rows, 4, figsize=(16, 3.3 * rows + 0.6), squeeze=False)
-    fig.subplots_adjust(
-        left=0.05,
-        right=0.97,
-        bottom=0.5 / (3.3 * rows + 0.6) + 0.04,
-        top=1 - 0.55 / (3.3 * rows + 0.6),
-        wspace=0.38,
-        hspace=0.42,
+    row_h, top_in, bottom_in = 2.9, 0.95, 0.6
+    height = row_h * rows + top_in + bottom_in
+    fig = plt.figure(figsize=(15, height))
+    # columns: three Q panels, their shared colour bar, a gap for its label, the greedy map, its key
+    gs = fig.add_gridspec(
+        rows,
+        7,
+        width_ratios=[1, 1, 1, 0.05, 0.3, 1, 0.05],
+        left=0.07,
+        right=0.93,
+        bottom=bottom_in / height,
+        top=1 - top_in / height,
+        wspace=0.12,
+        hspace=0.25,
     )
-    method = ""
+    axes = np.empty((rows, 4), dtype=object)
+    for row in range(rows):
+        for a, col in enumerate((0, 1, 2, 5)):
+            axes[row, a] = fig.add_subplot(gs[row, col], sharex=axes[0, 0], sharey=axes[0, 0])
+            if row < rows - 1:
+                axes[row, a].tick_params(labelbottom=False)
+            if a:
+                axes[row, a].tick_params(labelleft=False)
+    method, p = "", None
     for row, (ep, table) in enumerate(tables):
         p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
         method = p.method
         vals = p.values
-        vmin, vmax = (
-            np.nanmin(vals) if np.isfinite(vals).any() else 0,
-            np.nanmax(vals) if np.isfinite(vals).any() else 1,
-        )
+        finite = np.isfinite(vals)
+        vmin, vmax = (float(np.nanmin(vals)), float(np.nanmax(vals))) if finite.any() else (0.0, 1.0)
         for a in range(3):
-            ax = axes[row, a]
-            im = ax.imshow(
+            im = axes[row, a].imshow(
                 vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis"
             )
-            ax.set_title(f"episode {ep}: Q(action {ACTION_NAMES[a]})", fontsize=9)
-            fig.colorbar(im, ax=ax, shrink=0.85)
-        greedy = np.where(np.isfinite(vals).all(axis=2), np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2), np.nan)
-        ax = axes[row, 3]
-        im = ax.imshow(greedy.T, origin="lower", aspect="auto", extent=p.extent, cmap=_ACTION_CMAP, vmin=-0.5, vmax=2.5)
-        ax.set_title(f"episode {ep}: greedy action", fontsize=9)
-        cb = fig.colorbar(im, ax=ax, ticks=[0, 1, 2], shrink=0.85)
-        cb.ax.set_yticklabels(["left", "none", "right"])
-        for a in range(4):
-            axes[row, a].set_xlabel(f"{p.axes[0]} (position units)")
-            if p.axes[1] == "-":
-                axes[row, a].set_ylabel("(no velocity channel)")
-                axes[row, a].set_yticks([])
-            else:
-                axes[row, a].set_ylabel(f"{p.axes[1]} (position units / step)")
+        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 3]))
+        cb.set_label("Q-value", fontsize=8)
+        cb.ax.tick_params(labelsize=7)
+        greedy = np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2).astype(float)
+        greedy[~(p.visited & finite.all(axis=2))] = 3
+        im = axes[row, 3].imshow(
+            greedy.T, origin="lower", aspect="auto", extent=p.extent, cmap=_GREEDY_CMAP, vmin=-0.5, vmax=3.5
+        )
+        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 6]), ticks=[0, 1, 2, 3])
+        cb.ax.set_yticklabels([*ACTIONS, _NOT_VISITED], fontsize=8)
+        ylabel = "(no velocity channel)" if p.axes[1] == "-" else _axis_label(p.axes[1])
+        axes[row, 0].set_ylabel(f"episode {ep}\n{ylabel}", fontsize=9)
+        if p.axes[1] == "-":
+            axes[row, 0].set_yticks([])
+    for a, title in enumerate([f"Q(s, {name})" for name in ACTIONS] + ["greedy action"]):
+        axes[0, a].set_title(title, fontsize=10)
+        axes[-1, a].set_xlabel(_axis_label(p.axes[0]), fontsize=9)
+    for ax in axes.flat:
+        ax.tick_params(labelsize=8)
     fig.suptitle(
         f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})",
         fontsize=11,
+        y=1 - 0.2 / height,
+        va="top",
     )
     return fig
 
 
+def _evenly(idx: np.ndarray, k: int) -> np.ndarray:
+    """At most ``k`` of ``idx``, evenly spread and keeping the first and the last."""
+    if idx.size <= k:
+        return idx
+    return idx[np.unique(np.round(np.linspace(0, idx.size - 1, k)).astype(int))]
+
+
 def trajectory_figure(result: RunResult) -> plt.Figure:
-    """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run."""
+    """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run.
+
+    Each third draws at most :data:`MAX_LINES` of its recorded episodes, spread evenly over it
+    and coloured from early (dark) to late (light): a 10,000-episode run records 400.
+    """
     t = result.trajectories
     k = t.episodes.size
     parts = [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
-    fig, axes = plt.subplots(1, len(parts), figsize=(5 * len(parts), 4.2), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(parts), figsize=(4.6 * len(parts), 4.3), squeeze=False, sharey=True, layout="constrained"
+    )
+    cmap = plt.get_cmap("viridis")
     for j, idx in enumerate(parts):
         ax = axes[0, j]
-        for i in idx:
+        shown = _evenly(idx, MAX_LINES)
+        for n, i in enumerate(shown):
             x, v, _ = t.episode(i)
-            ax.plot(x, v, lw=0.6, alpha=0.6)
-            ax.plot(x[0], v[0], "o", color="black", ms=3)
-            ax.plot(x[-1], v[-1], "o", color="red", ms=3)
-        ax.axvline(GOAL_POSITION, color="red", lw=1.2, ls="--", label=f"goal x = {GOAL_POSITION:g}")
+            ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
+            ax.plot(x[0], v[0], "o", color="black", ms=3, zorder=3)
+            ax.plot(x[-1], v[-1], "o", color="tab:red", ms=3, zorder=3)
+        ax.axvline(GOAL_POSITION, color="tab:red", lw=1, ls="--")
         ax.set_xlim(MIN_POSITION - 0.05, MAX_POSITION + 0.05)
         ax.set_ylim(-MAX_SPEED * 1.07, MAX_SPEED * 1.07)
-        ax.set_xlabel("x (position)")
-        ax.set_ylabel("v (velocity)")
+        ax.set_xlabel(_axis_label("x"))
+        if j == 0:
+            ax.set_ylabel(_axis_label("v"))
         if idx.size:
-            ax.set_title(f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]} ({idx.size} recorded)", fontsize=9)
-        ax.legend(loc="upper left", fontsize=8)
+            ax.set_title(
+                f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",
+                fontsize=9,
+            )
+    handles = [
+        plt.Line2D([], [], marker="o", ls="", color="black", ms=4, label="start"),
+        plt.Line2D([], [], marker="o", ls="", color="tab:red", ms=4, label="end"),
+        plt.Line2D([], [], color="tab:red", ls="--", label=f"goal, x = {GOAL_POSITION:g}"),
+        plt.Line2D([], [], color=cmap(0.0), label="earlier episode"),
+        plt.Line2D([], [], color=cmap(0.85), label="later episode"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     s = result.settings
     fig.suptitle(
-        f"State trajectories, {s.modality.label}: every {s.run.record_every}th episode and the last "
-        "(start black, end red)",
+        f"State trajectories, {s.modality.label}: recorded every {s.run.record_every}th episode and the last",
         fontsize=11,
     )
     return fig
 
 
 def reward_figure(result: RunResult) -> plt.Figure:
+    """Reward per episode with the min/mean/max of each window, the last (partial) one kept.
+
+    The legend sits outside the axes: rewards fill the whole height of the plot.
+    """
     s = result.settings
     eps = np.arange(1, result.episodes + 1)
-    fig, ax = plt.subplots(figsize=(9, 4.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
     ax.plot(eps, result.rewards, lw=0.5, color="grey", alpha=0.6, label="episode reward")
-    steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
+    w = s.run.stats_every
+    steps, lo, mean, hi = window_stats(result.rewards, w, partial=True)
     if steps.size:
-        # each window spans (end - every, end]: draw it as a flat step over that span
-        xs = np.append(steps - s.run.stats_every, steps[-1])
-        w = s.run.stats_every
+        # each window spans (previous end, end]: drawn as a flat step over that span
+        xs = np.append(np.append(0, steps[:-1]), steps[-1])
         ax.fill_between(
             xs,
             np.append(lo, lo[-1]),
@@ -130,22 +191,51 @@ def reward_figure(result: RunResult) -> plt.Figure:
     solve = episodes_to_solve(result.won, s.run.wins_to_solve)
     if solve is not None:
         ax.axvline(solve, color="tab:green", ls="--", label=f"solved at episode {solve}")
+    ax.set_xlim(0, result.episodes)
     ax.set_xlabel("episode")
     ax.set_ylabel("reward (sum over the episode)")
-    ax.set_title(f"Reward per episode, {s.modality.label}")
-    ax.legend(loc="lower right", fontsize=8)
+    status = f"solved at episode {solve}" if solve is not None else f"not solved in {result.episodes} episodes"
+    ax.set_title(f"Reward per episode, {s.modality.label} ({status})", fontsize=11)
+    fig.legend(loc="outside lower center", ncols=4, fontsize=8, frameon=False)
     return fig
 
 
 def epsilon_figure(result: RunResult) -> plt.Figure:
+    """Epsilon per episode on log axes: a decay of 0.35 takes it below 1e-16 within 36 episodes.
+
+    Values under :data:`_EPS_FLOOR` are drawn at the floor, and the episode it is reached is
+    marked: an agent explores when a uniform float64 draw, a multiple of 2**-53, falls below
+    epsilon, which from there on only a draw of exactly 0 does.
+    """
+    a = result.settings.agent
+    e = result.epsilons
+    eps = np.arange(1, e.size + 1)
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
-    ax.plot(np.arange(1, result.episodes + 1), result.epsilons, color="tab:purple")
-    ax.set_xlabel("episode")
-    ax.set_ylabel("epsilon (probability of a random action)")
-    ax.set_title(
-        f"Epsilon per episode (start {result.settings.agent.epsilon:g}, decay {result.settings.agent.epsilon_decay:g})"
-    )
+    ax.plot(eps, np.maximum(e, _EPS_FLOOR), color="tab:purple", label="epsilon")
+    below = np.flatnonzero(e < _EPS_FLOOR)
+    if below.size:
+        ax.axvline(below[0] + 1, color="grey", ls=":", lw=1)
+        ax.annotate(
+            f"from episode {below[0] + 1}: below 2$^{{-53}}$ \u2248 1.1e-16,\nno more random actions in practice",
+            (below[0] + 1, _EPS_FLOOR),
+            xytext=(8, 12),
+            textcoords="offset points",
+            fontsize=8,
+        )
+    if a.epsilon_min > 0:
+        ax.axhline(a.epsilon_min, color="grey", ls="--", lw=1, label=f"epsilon_min {a.epsilon_min:g}")
+        ax.legend(fontsize=8, loc="upper right")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=_EPS_FLOOR / 3 if below.size else None, top=1.5)
+    ax.set_xlabel("episode (log scale)")
+    ax.set_ylabel("epsilon (probability of a random action), log scale")
+    ax.set_title(f"Epsilon per episode (start {a.epsilon:g}, decay {a.epsilon_decay:g} per episode)", fontsize=11)
     return fig
+
+
+#: Epsilon below which no random action occurs: a float64 draw in [0, 1) is a multiple of 2**-53.
+_EPS_FLOOR = 2.0**-53
 
 
 def run_figures(result: RunResult) -> dict[str, plt.Figure]:

@@ -20,15 +20,24 @@ def episodes_to_solve(won: np.ndarray, wins_to_solve: int) -> int | None:
     return int(hit[0]) + 1 if hit.size else None
 
 
-def window_stats(rewards: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def window_stats(
+    rewards: np.ndarray, every: int, partial: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Min, mean and max reward of each complete window of ``every`` episodes.
 
     Returns the episode that closes each window (the series' step) and the three statistics.
+    ``partial=True`` keeps the last, shorter window too (closed by the run's last episode): a
+    run stops when it solves, so its solving episodes are often in that window.
     """
     n = rewards.size // every
     blocks = rewards[: n * every].reshape(n, every)
     steps = (np.arange(n, dtype=np.int64) + 1) * every
-    return steps, blocks.min(axis=1), blocks.mean(axis=1), blocks.max(axis=1)
+    lo, mean, hi = blocks.min(axis=1), blocks.mean(axis=1), blocks.max(axis=1)
+    rest = rewards[n * every :]
+    if partial and rest.size:
+        steps = np.append(steps, rewards.size)
+        lo, mean, hi = np.append(lo, rest.min()), np.append(mean, rest.mean()), np.append(hi, rest.max())
+    return steps, lo, mean, hi
 
 
 def summary_metrics(rewards, lengths, won, wins_to_solve: int) -> dict[str, float]:

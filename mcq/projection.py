@@ -5,6 +5,10 @@ is the table itself. With more, each (x, v) cell holds many states (one per comb
 the other channels' bins); the cell shows the mean over the states in it that the agent
 visited, since unvisited states still hold their random initial values and would only add
 noise. A modality without v (FM4) has a single v row.
+
+Either way the projection says which cells hold a visited state: the table's ``states`` are
+the states the agent ever saw (both engines record them alike), so a figure can tell a cell
+the agent chose an action in from one still holding its random initial values.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ __all__ = ["Projection", "project_xv"]
 @dataclass
 class Projection:
     values: np.ndarray  # (n_x, n_v, 3), NaN where no visited state projects
+    visited: np.ndarray  # bool (n_x, n_v): some visited state projects onto the cell
     axes: tuple[str, str]  # channel names on the two axes ('-' for an absent one)
     extent: tuple[float, float, float, float]  # x_low, x_high, v_low, v_high
     method: str  # how it was projected, for the figure title
@@ -40,15 +45,18 @@ def project_xv(table: QTableData, channels, bins, low, high) -> Projection:
         float(high[iv]) if iv is not None else 1.0,
     )
     axes = (channels[ix], channels[iv] if iv is not None else "-")
-    if len(channels) == 2 and table.full is not None:
-        vals = table.full.reshape(bins[0], bins[1], 3)
-        if ix == 1:
-            vals = vals.transpose(1, 0, 2)
-        return Projection(vals.astype(np.float64), axes, ext, "whole table")
     cells = np.unravel_index(table.states, tuple(bins))
     cx = cells[ix]
     cv = cells[iv] if iv is not None else np.zeros_like(cx)
     flat = cx * nv + cv
+    visited = np.zeros(nx * nv, dtype=bool)
+    visited[flat] = True
+    visited = visited.reshape(nx, nv)
+    if len(channels) == 2 and table.full is not None:
+        vals = table.full.reshape(bins[0], bins[1], 3)
+        if ix == 1:
+            vals = vals.transpose(1, 0, 2)
+        return Projection(vals.astype(np.float64), visited, axes, ext, "whole table")
     sums = np.zeros((nx * nv, 3))
     counts = np.zeros(nx * nv)
     np.add.at(sums, flat, table.values)
@@ -57,4 +65,4 @@ def project_xv(table: QTableData, channels, bins, low, high) -> Projection:
         vals = (sums / counts[:, None]).reshape(nx, nv, 3)
     others = [c for i, c in enumerate(channels) if i not in (ix, iv)]
     method = f"mean over visited states of {', '.join(others)}" if others else "visited states"
-    return Projection(vals, axes, ext, method)
+    return Projection(vals, visited, axes, ext, method)

@@ -59,6 +59,9 @@ def test_summary_and_window_metrics():
     assert steps.tolist() == [3, 6]
     assert lo.tolist() == [-200.0, -120.0] and hi.tolist() == [-150.0, -100.0]
     assert mean.tolist() == [rewards[:3].mean(), rewards[3:6].mean()]
+    steps, lo, mean, hi = window_stats(rewards, 3, partial=True)  # the last, shorter window kept
+    assert steps.tolist() == [3, 6, 7] and lo.tolist() == [-200.0, -120.0, -200.0] and hi[-1] == -200.0
+    assert mean.tolist() == [rewards[:3].mean(), rewards[3:6].mean(), -200.0]
     unsolved = summary_metrics(rewards, lengths, won, wins_to_solve=5)
     assert unsolved["solved"] == 0.0 and "episodes_to_solve" not in unsolved
     assert unsolved["mean_reward_before_solve"] == rewards.mean()
