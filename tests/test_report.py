@@ -217,6 +217,12 @@ def test_a_study_report_lists_its_trials_beside_the_paper_parameters(store_with_
     report = json.loads((out / "report.json").read_text())
     _check_page(out, report)
     assert [r["configuration"] for r in report["table"]] == ["paper parameters", "trial 0", "trial 1"]
+    trials = [r for r in report["table"] if r["state"] == "COMPLETE"]
+    assert [r["objective"] for r in trials] == sorted(r["objective"] for r in trials)  # best first
+    assert (
+        report["counts"]
+        == "2 trials, each trained on the same 2 seeds, and the paper's parameters on those seeds (trials best first)"
+    )
     assert all(r["n"] == 2 for r in report["table"])
     assert report["comparisons"][0]["b"] == "paper parameters" and report["claims"] == []
     assert report_main(["study=tuned-fm9", f"tracking.uri={uri}", f"out={out}"]) == 2

@@ -59,6 +59,7 @@ class Report:
     tuned: dict
     figures: list[Figure] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    counts: str = ""  # what the page holds, in words; empty: "<runs> runs in <n> configurations"
     generated: str = ""
     mcq_version: str = mcq.__version__
     commits: list[str] = field(default_factory=list)
@@ -192,7 +193,11 @@ def build_report(
     used = sum(len(c.runs) for c in configs)
     notes = []
     if used < len(records):
-        notes.append(f"{len(records) - used} runs repeat a (configuration, seed) logged later and were left out.")
+        n = len(records) - used
+        notes.append(
+            f"{n} {'run repeats' if n == 1 else 'runs repeat'} a (configuration, seed) logged later and "
+            f"{'was' if n == 1 else 'were'} left out."
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figs: list[Figure] = []

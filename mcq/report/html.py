@@ -44,6 +44,13 @@ def _n(x, digits: int = 0) -> str:
     return _e(x)
 
 
+def _value(x) -> str:
+    """A configuration's key value: a float in its shortest form, a missing one as '-'."""
+    if isinstance(x, float):
+        return "-" if math.isnan(x) else f"{x:g}"
+    return _e(x)
+
+
 def _p(p) -> str:
     if p is None or (isinstance(p, float) and math.isnan(p)):
         return "-"
@@ -97,7 +104,7 @@ def _configurations(report) -> str:
     for t in report.table:
         lo, hi = t["mean_ci"]
         rows.append(
-            [_e(t[k]) for k in keys]
+            [_value(t[k]) for k in keys]
             + [
                 str(t["n"]),
                 f"{t['n_solved']} ({t['share_solved']:.0%})",
@@ -215,6 +222,13 @@ def _figures(report, out: Path) -> str:
     return "".join(parts)
 
 
+def _counts(runs: int, configurations: int) -> str:
+    def n(k: int, word: str) -> str:
+        return f"{k} {word}" if k == 1 else f"{k} {word}s"
+
+    return f"{n(runs, 'run')} in {n(configurations, 'configuration')}"
+
+
 def render(report, out: Path) -> str:
     """The whole page; ``out`` is the folder holding the figures named in the report."""
     sections = {
@@ -227,7 +241,7 @@ def render(report, out: Path) -> str:
     }
     head = (
         f"<h1>mcq report: {_e(report.experiment)}</h1>"
-        f"<p>{report.runs} runs in {len(report.configurations)} configurations "
+        f"<p>{_e(report.counts or _counts(report.runs, len(report.configurations)))} "
         f"from <code>{_e(report.uri)}</code>; varying: {_e(', '.join(report.varying) or 'nothing')}. Generated "
         f"{_e(report.generated)} by mcq {_e(report.mcq_version)}; "
         f"runs from commits {_e(', '.join(report.commits))}.</p>"

@@ -38,12 +38,27 @@ def _trial_seeds(store: RunStore, run) -> tuple[np.ndarray, list[float]]:
     return e, [streaks[s] for s in seeds] if streaks and all(s in streaks for s in seeds) else []
 
 
-def _row(label: str, state: str, params: str, e: np.ndarray, streaks=(), before=()) -> dict:
+def _row(label: str, state: str, objective, params: str, e: np.ndarray, streaks=(), before=()) -> dict:
     s = config_stats(e, np.asarray(streaks, dtype=float), np.asarray(before, dtype=float))
     d = asdict(s)
     if not len(streaks):
         d["best_streak_max"], d["best_streak_median"] = None, float("nan")
-    return {"configuration": label, "trial": label, "state": state, "parameters": params, **d}
+    value = float("nan") if objective is None else float(objective)
+    return {"configuration": label, "trial": label, "state": state, "objective": value, "parameters": params, **d}
+
+
+#: Trial states in the order the table lists them: finished trials first, then pruned, then failed.
+_STATE_ORDER = {"COMPLETE": 0, "PRUNED": 1, "FAIL": 2}
+
+
+def _best_first(row: dict) -> tuple:
+    """Sort key of a trial's row: state, then objective (episodes: lower is better), then number."""
+    value = row["objective"]
+    return (_STATE_ORDER.get(row["state"], 3), value if np.isfinite(value) else np.inf, row["number"])
+
+
+def _counted(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 def _short(v: str) -> str:
@@ -104,7 +119,15 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         number = int(r.data.tags.get("optuna.trial", 0))
         trials.append((number, e))
         params = ", ".join(f"{k}={_short(v)}" for k, v in sorted(r.data.params.items()))
-        rows.append(_row(f"trial {number}", r.data.tags.get("optuna.state", "?"), params, e, streaks))
+        state = r.data.tags.get("optuna.state", "?")
+        rows.append(
+            {**_row(f"trial {number}", state, r.data.metrics.get("objective"), params, e, streaks), "number": number}
+        )
+    rows.sort(key=_best_first)  # the best trial first: the one a reader looks for
+    for row in rows:
+        del row["number"]
+    n_seeds = max((e.size for _, e in trials), default=0)
+    counts = f"{_counted(len(children), 'trial')}, each trained on the same {_counted(n_seeds, 'seed')}"
     comparisons = []
     paper_e = None
     if best.get("paper"):
@@ -113,7 +136,9 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         values = ", ".join(
             f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in best["paper"]["values"].items()
         )
-        rows.insert(0, _row("paper parameters", "baseline", values, paper_e, [s["max_win_streak"] for s in seeds]))
+        streaks = [s["max_win_streak"] for s in seeds]
+        rows.insert(0, _row("paper parameters", "baseline", best["paper"].get("value"), values, paper_e, streaks))
+        counts += ", and the paper's parameters on those seeds"
     if best.get("best") and paper_e is not None:
         seeds = best["best"]["seeds"]
         b = np.array([s["value"] if s["solved"] else np.inf for s in seeds if s])
@@ -133,7 +158,8 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
         uri=store.uri,
         runs=len(children),
         configurations=[r["configuration"] for r in rows],
-        varying=["trial", "state", "parameters"],
+        varying=["trial", "state", "objective", "parameters"],
+        counts=counts + " (trials best first)",
         table=rows,
         comparisons=comparisons,
         similarity=[],
