@@ -20,7 +20,16 @@ from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITIO
 from mcq.projection import project_xv  # noqa: E402
 from mcq.result import RunResult  # noqa: E402
 
-__all__ = ["q_table_figure", "trajectory_figure", "reward_figure", "epsilon_figure", "run_figures"]
+__all__ = [
+    "q_table_figure",
+    "trajectory_figure",
+    "reward_figure",
+    "epsilon_figure",
+    "run_figures",
+    "axis_label",
+    "evenly",
+    "MAX_LINES",
+]
 
 ACTIONS = ("left", "none", "right")
 _NOT_VISITED = "not visited"
@@ -30,7 +39,8 @@ _GREEDY_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange", "white"])
 MAX_LINES = 12
 
 
-def _axis_label(channel: str) -> str:
+def axis_label(channel: str) -> str:
+    """An axis named after its channel, in the channel's unit."""
     return f"{channel} ({UNITS[channel]})"
 
 
@@ -91,13 +101,13 @@ def q_table_figure(result: RunResult) -> plt.Figure:
         )
         cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 6]), ticks=[0, 1, 2, 3])
         cb.ax.set_yticklabels([*ACTIONS, _NOT_VISITED], fontsize=8)
-        ylabel = "(no velocity channel)" if p.axes[1] == "-" else _axis_label(p.axes[1])
+        ylabel = "(no velocity channel)" if p.axes[1] == "-" else axis_label(p.axes[1])
         axes[row, 0].set_ylabel(f"episode {ep}\n{ylabel}", fontsize=9)
         if p.axes[1] == "-":
             axes[row, 0].set_yticks([])
     for a, title in enumerate([f"Q(s, {name})" for name in ACTIONS] + ["greedy action"]):
         axes[0, a].set_title(title, fontsize=10)
-        axes[-1, a].set_xlabel(_axis_label(p.axes[0]), fontsize=9)
+        axes[-1, a].set_xlabel(axis_label(p.axes[0]), fontsize=9)
     for ax in axes.flat:
         ax.tick_params(labelsize=8)
     fig.suptitle(
@@ -109,7 +119,7 @@ def q_table_figure(result: RunResult) -> plt.Figure:
     return fig
 
 
-def _evenly(idx: np.ndarray, k: int) -> np.ndarray:
+def evenly(idx: np.ndarray, k: int) -> np.ndarray:
     """At most ``k`` of ``idx``, evenly spread and keeping the first and the last."""
     if idx.size <= k:
         return idx
@@ -131,7 +141,7 @@ def trajectory_figure(result: RunResult) -> plt.Figure:
     cmap = plt.get_cmap("viridis")
     for j, idx in enumerate(parts):
         ax = axes[0, j]
-        shown = _evenly(idx, MAX_LINES)
+        shown = evenly(idx, MAX_LINES)
         for n, i in enumerate(shown):
             x, v, _ = t.episode(i)
             ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
@@ -140,9 +150,9 @@ def trajectory_figure(result: RunResult) -> plt.Figure:
         ax.axvline(GOAL_POSITION, color="tab:red", lw=1, ls="--")
         ax.set_xlim(MIN_POSITION - 0.05, MAX_POSITION + 0.05)
         ax.set_ylim(-MAX_SPEED * 1.07, MAX_SPEED * 1.07)
-        ax.set_xlabel(_axis_label("x"))
+        ax.set_xlabel(axis_label("x"))
         if j == 0:
-            ax.set_ylabel(_axis_label("v"))
+            ax.set_ylabel(axis_label("v"))
         if idx.size:
             ax.set_title(
                 f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mcq.figures import MAX_LINES, axis_label, evenly  # noqa: E402
 from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
 from mcq.report.records import Configuration  # noqa: E402
 from mcq.result import Trajectories  # noqa: E402
@@ -225,8 +226,9 @@ def trajectories_figure(
     """Fig. 10: greedy trajectories of every solved seed, per modality (column) and bins (row).
 
     One line per seed (its greedy episode from the first shared start, so that the lines
-    stay countable); the grey background is the visitation density of all its greedy
-    episodes, on the grid the similarity measure uses.
+    stay countable; at most :data:`mcq.figures.MAX_LINES` seeds, spread evenly); the grey
+    background is the visitation density of all its greedy episodes (every seed's), on the grid
+    the similarity measure uses.
     """
     fig, axes = plt.subplots(
         len(rows),
@@ -247,8 +249,9 @@ def trajectories_figure(
                 v = np.concatenate([t.v for t in trajs])
                 h, _, _ = np.histogram2d(x, v, bins=GRID, range=[[extent[0], extent[1]], [extent[2], extent[3]]])
                 ax.imshow(np.log1p(h).T, origin="lower", extent=extent, aspect="auto", cmap="Greys", alpha=0.6)
-                for k, t in enumerate(trajs):
-                    xs, vs, _ = t.episode(0)
+                shown = evenly(np.arange(len(trajs)), MAX_LINES)
+                for k, seed in enumerate(shown):
+                    xs, vs, _ = trajs[seed].episode(0)
                     ax.plot(xs, vs, lw=0.7, alpha=0.7, color=_color(k))
                     ax.plot(xs[0], vs[0], "o", color="black", ms=2.5)
                     ax.plot(xs[-1], vs[-1], "o", color="red", ms=2.5)
@@ -257,11 +260,13 @@ def trajectories_figure(
             ax.axvline(GOAL_POSITION, color="red", lw=1, ls="--")
             ax.set_xlim(extent[0], extent[1])
             ax.set_ylim(extent[2], extent[3])
-            ax.set_title(f"{col}, {row} bins: {len(trajs)} solved seeds", fontsize=9)
+            n = len(trajs)
+            drawn = f"{MAX_LINES} of {n} solved seeds drawn" if n > MAX_LINES else f"{n} solved seed{'s' * (n != 1)}"
+            ax.set_title(f"{col}, {row} bins: {drawn}", fontsize=9)
             if i == len(rows) - 1:
-                ax.set_xlabel("x (position)")
+                ax.set_xlabel(axis_label("x"))
             if j == 0:
-                ax.set_ylabel("v (velocity)")
+                ax.set_ylabel(axis_label("v"))
     fig.suptitle(title, fontsize=11)
     return fig
 
