@@ -8,23 +8,30 @@ type" selector writes it), so mcq sets it on every experiment it creates or open
 click. The description (``mlflow.note.content``, shown above the runs table; its first line, plain
 text, is the experiment list's *Description* column) tells a
 person what the runs hold and which columns to add, since the UI shows no metric columns
-by default.
+by default. The same columns come ready as a shared view: the UI's *Share* button stores a
+view in the experiment tag ``mlflow.sharedViewState.<key>`` and opens it for
+``?viewStateShareKey=<key>``; mcq writes one under the key ``mcq`` (:data:`VIEW_KEY`).
 """
 
 from __future__ import annotations
 
-__all__ = ["KIND_TAG", "NOTE_TAG", "TRAINING_KIND", "experiment_tags", "NOTES"]
+import json
+
+__all__ = ["KIND_TAG", "NOTE_TAG", "TRAINING_KIND", "VIEW_KEY", "experiment_tags", "runs_link", "NOTES", "COLUMNS"]
 
 KIND_TAG = "mlflow.experimentKind"
 NOTE_TAG = "mlflow.note.content"
 #: The value MLflow's UI writes for "Machine learning" (as opposed to ``genai_development``).
 TRAINING_KIND = "custom_model_development"
+VIEW_TAG_PREFIX = "mlflow.sharedViewState."
+VIEW_KEY = "mcq"
 
 _TRAINING = """\
 Training runs of mcq (python -m mcq): tabular Q-learning on MountainCar-v0, one run per
 configuration and seed, named `s<seed>-<modality>` plus the learning parameters that differ from
 the defaults (`s3-fm3-a0.2`: seed 3, FM3, alpha 0.2).
 
+- These columns come ready with `viewStateShareKey=mcq` in the page's address (mcq's shared view).
 - Add as columns (*Columns* button): metrics `solved`, `episodes_to_solve`, `max_win_streak`,
   `mean_reward_before_solve`, `reward_mean`; params `run.seed`, `modality.name`,
   `discretizer.bins`, `agent.alpha`, `agent.epsilon_decay`; tag `experiment` (exp1-exp3 overlays).
@@ -62,6 +69,40 @@ Runs written by mcq (tabular Q-learning on MountainCar-v0). Training runs are na
 NOTES = {"mcq": _TRAINING, "mcq-studies": _STUDIES, "mcq-reports": _REPORTS}
 
 
+_TRAINING_COLUMNS = {
+    "metrics": ["solved", "episodes_to_solve", "max_win_streak", "mean_reward_before_solve", "reward_mean"],
+    "params": ["run.seed", "modality.name", "discretizer.bins", "agent.alpha", "agent.epsilon_decay"],
+    "tags": ["experiment"],
+}
+#: The runs table's columns of each experiment's shared view (the notes above name the same).
+COLUMNS = {
+    "mcq": _TRAINING_COLUMNS,
+    "mcq-studies": {
+        "metrics": ["objective", "best_value", "paper_value", "n_complete", "n_pruned"],
+        "tags": ["optuna.study", "optuna.state"],
+    },
+    "mcq-reports": {
+        "metrics": ["runs", "claims_holds", "claims_does_not_hold", "claims_inconclusive"],
+        "tags": ["report_of"],
+    },
+}
+
+
+def _view(columns: dict[str, list[str]]) -> str:
+    """A runs-table view as MLflow's UI stores a shared one: column keys are ``<kind>.`<name>```."""
+    selected = [f"{kind}.`{name}`" for kind, names in columns.items() for name in names]
+    return json.dumps({"selectedColumns": selected, "orderByKey": "attributes.start_time", "orderByAsc": False})
+
+
 def experiment_tags(name: str) -> dict[str, str]:
-    """Tags of the experiment ``name``: its kind (training, never GenAI) and its description."""
-    return {KIND_TAG: TRAINING_KIND, NOTE_TAG: NOTES.get(name, _OTHER)}
+    """Tags of the experiment ``name``: its kind (training, never GenAI), its description and its view."""
+    return {
+        KIND_TAG: TRAINING_KIND,
+        NOTE_TAG: NOTES.get(name, _OTHER),
+        VIEW_TAG_PREFIX + VIEW_KEY: _view(COLUMNS.get(name, _TRAINING_COLUMNS)),
+    }
+
+
+def runs_link(experiment_id: str, server: str = "http://127.0.0.1:5000") -> str:
+    """The address of the experiment's runs table in MLflow's UI, in training mode, mcq's columns shown."""
+    return f"{server}/#/experiments/{experiment_id}/runs?workflowType=machine_learning&viewStateShareKey={VIEW_KEY}"

@@ -19,7 +19,7 @@ import urllib.request
 import pytest
 
 from mcq.cli import main as mcq_main
-from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND
+from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND, VIEW_KEY, runs_link
 from mcq.report.__main__ import main as report_main
 
 pytestmark = pytest.mark.slow
@@ -99,6 +99,11 @@ def test_the_ui_is_served_training_runs_apart_from_reports_with_png_figures(serv
     train_id, tags = _experiment(server, "mcq")
     assert tags[KIND_TAG] == TRAINING_KIND  # a training experiment, not a GenAI one
     assert "episodes_to_solve" in tags[NOTE_TAG]  # the description names the columns to add
+    view = json.loads(tags[f"mlflow.sharedViewState.{VIEW_KEY}"])  # the runs table with those columns
+    assert "metrics.`episodes_to_solve`" in view["selectedColumns"] and "params.`run.seed`" in view["selectedColumns"]
+    assert runs_link(train_id).endswith(
+        f"/#/experiments/{train_id}/runs?workflowType=machine_learning&viewStateShareKey=mcq"
+    )
     runs = _runs(server, train_id)
     names = sorted(r["info"]["run_name"] for r in runs)
     assert names == ["s0-fm0", "s0-fm3", "s1-fm0", "s1-fm3"]  # seed and modality first, told apart

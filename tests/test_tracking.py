@@ -8,7 +8,7 @@ from mlflow.tracking import MlflowClient
 
 from mcq.artifacts import read_episodes, read_q_table, read_trajectories
 from mcq.cli import tracked_run
-from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND
+from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND, VIEW_KEY
 from mcq.settings import settings_from_dict
 from mcq.tracking import RunTracker, experiment_id, run_name
 
@@ -129,6 +129,7 @@ def test_experiments_say_they_hold_training_runs_and_what_to_show(mlflow_uri):
         exp = client.get_experiment(experiment_id(client, exp_name, mlflow_uri))
         assert exp.tags[KIND_TAG] == TRAINING_KIND
         assert metric in exp.tags[NOTE_TAG]
+        assert f"metrics.`{metric}`" in exp.tags[f"mlflow.sharedViewState.{VIEW_KEY}"]
     # an existing experiment without them gets them; a note a person edited is kept
     bare = client.create_experiment("bare")
     assert experiment_id(client, "bare", mlflow_uri) == bare
