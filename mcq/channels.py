@@ -20,6 +20,7 @@ from mcq.mountain_car import FORCE, GRAVITY, MAX_POSITION, MAX_SPEED, MIN_POSITI
 __all__ = [
     "CHANNELS",
     "MODALITIES",
+    "PRESETS_WITH_BOUNDS",
     "BOUNDS_MODES",
     "UNITS",
     "channel_ids",
@@ -30,13 +31,26 @@ __all__ = [
 
 CHANNELS: tuple[str, ...] = ("x", "v", "x_prev", "v_prev", "dx", "dv")
 
-#: Table II of the paper, with FM4 done right (position only).
+#: Table II of the paper, with FM4 done right (position only): FM0 the environment's own
+#: observation; FM1 adds the previous step's position and velocity; FM2 the change since the
+#: previous step; FM3 all six channels; FM4 withholds velocity (the paper's code still passed
+#: it; this does not).
 MODALITIES: dict[str, tuple[str, ...]] = {
     "fm0": ("x", "v"),
     "fm1": ("x", "v", "x_prev", "v_prev"),
     "fm2": ("x", "v", "dx", "dv"),
     "fm3": ("x", "v", "x_prev", "v_prev", "dx", "dv"),
     "fm4": ("x",),
+}
+
+#: Presets beyond Table II, as (channels, per-channel bounds). ``fm4_paper`` is the paper
+#: code's FM4 channel defect: it passed (x, v) and broadcast x's bounds over both, so velocity
+#: was still seen, squeezed into a few of x's bins; set beside fm4 (x only). It reproduces
+#: that defect only: the agent keeps mcq's goal step (target ``agent.goal_reward``, no
+#: bootstrap; the paper code bootstrapped from max Q(s') there) and mcq's clipped bins (the
+#: paper code did not clip; it matters only at x = 0.6, past the goal).
+PRESETS_WITH_BOUNDS: dict[str, tuple[tuple[str, ...], dict[str, list[float]]]] = {
+    "fm4_paper": (("x", "v"), {"v": [MIN_POSITION, MAX_POSITION]}),
 }
 
 # Bounds per channel. "physical" uses the environment's bounds for the state channels
@@ -83,10 +97,10 @@ def channel_ids(channels) -> np.ndarray:
     return np.asarray(ids, dtype=np.int64)
 
 
-def channel_bounds(channels, mode: str = "physical", overrides=()) -> tuple[np.ndarray, np.ndarray]:
+def channel_bounds(channels, mode: str = "physical", overrides=None) -> tuple[np.ndarray, np.ndarray]:
     """Low and high bound of each named channel: the bounds mode, then per-channel ``overrides``.
 
-    ``overrides`` is a sequence of ``(channel, low, high)`` (a modality's ``bounds``, such as the
+    ``overrides`` maps a channel to its ``[low, high]`` (a modality's ``bounds``, such as the
     paper code's FM4 that squeezed velocity into position's bounds). This is the one place
     channel bounds are decided: the grid, the observation wrapper's space and the figures' axes
     all come from here.
@@ -97,7 +111,7 @@ def channel_bounds(channels, mode: str = "physical", overrides=()) -> tuple[np.n
     table = BOUNDS_MODES[mode]
     low = np.array([table[c][0] for c in channels], dtype=np.float64)
     high = np.array([table[c][1] for c in channels], dtype=np.float64)
-    for name, lo, hi in overrides:
+    for name, (lo, hi) in (overrides or {}).items():
         i = channels.index(name)
         low[i], high[i] = lo, hi
     return low, high

@@ -12,6 +12,8 @@ from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND, VIEW_KEY
 from mcq.settings import settings_from_dict
 from mcq.tracking import RunTracker, experiment_id, run_name
 
+pytestmark = pytest.mark.slow  # real MLflow stores, many runs
+
 
 def _run(compose, uri, *overrides):
     cfg = compose(f"tracking.uri={uri}", "engine=gym", *overrides)
