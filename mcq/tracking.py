@@ -37,7 +37,8 @@ def run_name(s: Settings) -> str:
     """
     from mcq.settings import AgentSettings, DiscretizerSettings
 
-    def bins(b) -> str:
+    def bins(b) -> str:  # one int for every channel, or one per channel
+        b = (b,) if isinstance(b, int) else tuple(b)
         return str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))
 
     a, d = s.agent, AgentSettings()
