@@ -119,7 +119,8 @@ def test_the_ui_is_served_training_runs_apart_from_reports_with_png_figures(serv
     run_id = next(r["info"]["run_id"] for r in runs if r["info"]["run_name"] == "s1-fm3")
     listed = _api(server, "artifacts/list", run_id=run_id, path="figures")["files"]
     pngs = sorted(f["path"] for f in listed)
-    assert pngs == [f"figures/{n}.png" for n in ("epsilon", "q_table_evolution", "reward", "trajectories")]
+    drawn = ("epsilon", "eval", "q_table_evolution", "reward", "trajectories")
+    assert pngs == [f"figures/{n}.png" for n in drawn]
     for path in pngs:
         kind, body = _get(server, "/get-artifact", path=path, run_uuid=run_id)
         assert kind.startswith("image/png") and body[:8] == b"\x89PNG\r\n\x1a\n", (path, kind)
