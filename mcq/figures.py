@@ -264,7 +264,12 @@ def eval_figure(result: RunResult) -> plt.Figure:
             ax.axvline(solve, color="tab:green", ls="--", label=f"streak solve, episode {solve}")
         if robust is not None:
             ax.axvline(robust, color="tab:purple", ls="-.", label=f"robust solve, episode {robust}")
-        ax.legend(loc="lower right", fontsize=8)
+    # one legend for both panels, outside them: the last evaluations sit in every corner
+    handles = {}
+    for ax in (top, bottom):
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=3, fontsize=8, frameon=False)
     top.set_ylim(-0.03, 1.03)
     top.set_ylabel(f"share of {s.eval.starts} starts reaching the goal")
     bottom.set_ylabel("mean return over the starts")
