@@ -194,6 +194,7 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     client = MlflowClient(store[1])
     ids = [e.experiment_id for e in client.search_experiments()]
     (run,) = client.search_runs(ids, "tags.report_of = 'exp3'")
+    assert client.get_experiment(run.info.experiment_id).name == "mcq-reports"  # apart from the training runs
     names = {a.path for a in client.list_artifacts(run.info.run_id, "report")}
     assert {"report/index.html", "report/report.json", "report/figures"} <= names
     assert run.data.tags["claim.exp3-fm0-fewest-b8"] == "inconclusive"
@@ -226,6 +227,12 @@ def test_a_study_report_lists_its_trials_beside_the_paper_parameters(store_with_
     report = json.loads((out / "report.json").read_text())
     _check_page(out, report)
     assert [r["configuration"] for r in report["table"]] == ["paper parameters", "trial 0", "trial 1"]
+    trials = [r for r in report["table"] if r["state"] == "COMPLETE"]
+    assert [r["objective"] for r in trials] == sorted(r["objective"] for r in trials)  # best first
+    assert (
+        report["counts"]
+        == "2 trials, each trained on the same 2 seeds, and the paper's parameters on those seeds (trials best first)"
+    )
     assert all(r["n"] == 2 for r in report["table"])
     assert report["comparisons"][0]["b"] == "paper parameters" and report["claims"] == []
     assert report_main(["study=tuned-fm9", f"tracking.uri={uri}", f"out={out}"]) == 2
