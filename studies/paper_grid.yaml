@@ -11,10 +11,9 @@ objective:
   statistic: mean
   unsolved_penalty: 1000
 sampler:
-  name: grid
-  seed: 0
+  _target_: grid          # every point enqueued once, when the study is created
 pruner:
-  name: none
+  _target_: none
 space:
   discretizer:
     bins: {kind: categorical, choices: [10, 25]}

@@ -3,27 +3,21 @@
 description: >-
   Every learning parameter the paper fixed, searched per modality well beyond the paper's
   values (epsilon_decay up to 0.9999, where exploration lasts thousands of episodes).
-n_trials: 100             # total trials of the study, across invocations and workers
+n_trials: 100             # COMPLETE + PRUNED trials of the study, across invocations and workers
 seeds: 5                  # every trial trains on seeds 0..4 (the paper baseline too)
 objective:
   statistic: mean         # mean or median of the seeds' episodes_to_solve
   unsolved_penalty: 1000  # an unsolved seed counts run.max_episodes + 1000 episodes
-sampler:
-  name: tpe               # tpe, random, grid, qmc, gp (needs torch), cmaes (needs cmaes)
-  seed: 0
-  options:                # Optuna keyword arguments, per sampler (the chosen one's are used)
-    tpe:
-      n_startup_trials: 10
-      multivariate: true
-      constant_liar: true # parallel workers do not all sample around the same best point
-    cmaes: {n_startup_trials: 10}
-pruner:
-  name: median            # median, percentile, successive_halving, hyperband, none
-  options:                # per pruner, as for the sampler
-    median:
-      n_startup_trials: 5 # never prune before 5 trials have finished
-      n_warmup_steps: 0   # may prune after the first seed (step = seeds done)
-    successive_halving: {min_resource: 1, reduction_factor: 3}
+sampler:                  # any Optuna sampler: a short name (tpe, random, grid, qmc, gp, cmaes) or a
+  _target_: tpe           # class path; the other keys are its keyword arguments
+  seed: 0                 # the study's base seed; each worker process derives its own from it
+  n_startup_trials: 10
+  multivariate: true
+  constant_liar: true     # parallel workers do not all sample around the same best point
+pruner:                   # short names: median, percentile, successive_halving, hyperband, wilcoxon, none
+  _target_: median        # a trial's steps are its seeds
+  n_startup_trials: 5     # never prune before 5 trials have finished
+  n_warmup_steps: 0       # may prune after the first seed (step = seeds done)
 space:
   agent:
     epsilon_decay: {kind: float, low: 0.3, high: 0.9999, log: complement}  # log scale on 1 - decay

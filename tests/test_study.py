@@ -40,7 +40,8 @@ def test_tuned_space_searches_beyond_the_paper_and_maps_values_into_the_config()
     }
     decay = by["agent.epsilon_decay"]
     assert decay.high == 0.9999 and decay.log == "complement" and decay.name == "1-agent.epsilon_decay"
-    assert defn.sampler.name == "tpe" and defn.pruner.name == "median" and defn.n_trials == 100 and len(defn.seeds) == 5
+    assert defn.sampler.name == "TPESampler" and defn.pruner.name == "MedianPruner"
+    assert defn.n_trials == 100 and len(defn.seeds) == 5
     fixed = {
         "1-agent.epsilon_decay": 0.001,
         "agent.alpha": 0.3,
@@ -58,7 +59,7 @@ def test_tuned_space_searches_beyond_the_paper_and_maps_values_into_the_config()
 
 def test_paper_grid_is_a_full_grid_without_pruning():
     _, _, defn, _, _ = _parsed("study=paper_grid")
-    assert defn.sampler.name == "grid" and defn.pruner.name == "none"
+    assert defn.is_grid and defn.pruner.name == "NopPruner"
     assert defn.n_trials == 24 and all(p.kind == "categorical" for p in defn.space.params)
 
 
@@ -89,21 +90,24 @@ def test_paper_grid_is_a_full_grid_without_pruning():
             "study.space.discretizer.bins.kind=integer is not allowed; allowed: float, int, categorical",
         ),
         (
-            ["study.sampler.name=anneal"],
-            "study.sampler.name=anneal is not allowed; allowed: tpe, random, grid, qmc, gp, cmaes",
+            ["study.sampler._target_=anneal"],
+            "study.sampler._target_=anneal is not allowed; not an importable class; short names: tpe, random, grid",
         ),
-        (["study.pruner.name=foo"], "study.pruner.name=foo is not allowed; allowed: median"),
-        (
-            ["+study.pruner.options.median.bogus=1"],
-            "study.pruner.options.median.bogus=1 is not allowed; unknown option of MedianPruner",
-        ),
+        (["study.pruner._target_=foo.Bar"], "study.pruner._target_=foo.Bar is not allowed; not an importable class"),
+        (["+study.pruner.bogus=1"], "MedianPruner refused them: "),
+        (["study.objective.unsolved_penalty=nan"], "study.objective.unsolved_penalty=nan is not allowed; allowed: "),
+        (["study.objective.unsolved_penalty=inf"], "study.objective.unsolved_penalty=inf is not allowed"),
+        (["study.objective.unsolved_penalty=-1"], "study.objective.unsolved_penalty=-1.0 is not allowed"),
+        (["study.objective.statistic=mode"], "study.objective.statistic=mode is not allowed; allowed: mean, median"),
+        (["study.grace_seconds=1.5"], "study.grace_seconds=1.5 is not allowed; allowed: an integer >= 2"),
         (["study.n_trials=0"], "study.n_trials=0 is not allowed"),
-        (["study=paper_grid", "study.n_trials=30"], "the grid has 24 points; allowed: 1 ... 24"),
+        (["study=paper_grid", "study.n_trials=30"], "allowed: 1 ... 24 (the grid has 24 points)"),
         (["study.workers=0"], "study.workers=0 is not allowed"),
         (
             ["study.storage=redis://localhost"],
             "study.storage=redis://localhost is not allowed; allowed backends: sqlite, postgresql, mysql",
         ),
+        (["study.storage=not a url"], "study.storage=not a url is not allowed; not a SQLAlchemy URL"),
         (["+study.foo=1"], "study.foo=1 is not allowed; unknown key; allowed keys in 'study'"),
         (["modality=fm0,fm1"], "modality=fm0,fm1 is not allowed; a study command runs one study"),
         (["agent.alpha=2"], "agent.alpha=2 is not allowed; allowed: 0 < alpha <= 1"),
@@ -130,16 +134,16 @@ def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     study = load(url)
     assert states(study.trials) == {"COMPLETE": 3}
     t = study.trials[0]
-    assert sorted(k for k in t.user_attrs if k.startswith("seed.")) == ["seed.0", "seed.1"]
-    assert t.user_attrs["seed.0"]["value"] == 12 + 1000 and t.user_attrs["seed.0"]["solved"] is False
+    assert [r["seed"] for r in t.user_attrs["seeds"]] == [0, 1]
+    assert t.user_attrs["seeds"][0]["value"] == 12 + 1000 and t.user_attrs["seeds"][0]["solved"] is False
     assert sorted(t.intermediate_values) == [1, 2]  # reported after each seed
-    assert "paper" in out and "objective" in out and "trials/s" in out and "tracking" in out
+    assert "paper" in out and "objective" in out and "trials/s" in out and "3 new child run(s)" in out
     assert any(k.startswith("baseline.") for k in study.user_attrs)
 
     (parent,), kids = children(mlflow_uri)
     assert parent.info.status == "FINISHED" and parent.data.metrics["n_complete"] == 3
     assert parent.data.metrics["best_value"] == 1012 and "paper_value" in parent.data.metrics
-    assert parent.data.params["study.sampler.name"] == "tpe" and parent.data.tags["optuna.study"] == "tuned-fm0"
+    assert parent.data.params["study.sampler._target_"] == "tpe" and parent.data.tags["optuna.study"] == "tuned-fm0"
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(mlflow_uri)
@@ -156,7 +160,7 @@ def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
 
     # The same command with a larger n_trials resumes: n_trials counts the study's total.
     assert main(study_args(tmp_path, "study.n_trials=5")) == 0
-    assert "3 of 5 trials already" in capsys.readouterr().out
+    assert "tuned-fm0: 3 of 5 trials in" in capsys.readouterr().out
     assert states(load(url).trials) == {"COMPLETE": 5}
     (parent2,), kids = children(mlflow_uri)
     assert parent2.info.run_id == parent.info.run_id and len(kids) == 5
@@ -206,7 +210,8 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     args = study_args(
         tmp_path,
         "study.n_trials=6",
-        "study.sampler.name=random",
+        "~study.sampler",
+        "+study.sampler={_target_:random,seed:0}",
         "study.space.agent.epsilon.high=0.5",
         "+study.space.agent.epsilon_min={kind:float,low:0.2,high:0.9}",
         tracking=False,
@@ -214,7 +219,8 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     assert main(args) == 0
     ts = load(f"sqlite:///{tmp_path / 'optuna.db'}").trials
     failed = [t for t in ts if t.state.name == "FAIL"]
-    assert len(ts) == 6 and failed and len(failed) < 6
+    # n_trials counts COMPLETE + PRUNED: the study runs on past its failures
+    assert len(ts) - len(failed) == 6 and failed
     assert all("agent.epsilon_min=" in t.user_attrs["error"] for t in failed)
 
 
@@ -224,8 +230,9 @@ def test_the_pruner_stops_poor_trials_after_their_first_seeds(tmp_path):
         tmp_path,
         "study.n_trials=8",
         "study.seeds=3",
-        "study.sampler.name=random",
-        "study.pruner.options.median.n_startup_trials=2",
+        "~study.sampler",
+        "+study.sampler={_target_:random,seed:0}",
+        "study.pruner.n_startup_trials=2",
         "~study.space",
         "+study.space={run:{max_episodes:{kind:categorical,choices:[5,6,25]}}}",
         tracking=False,
@@ -235,5 +242,29 @@ def test_the_pruner_stops_poor_trials_after_their_first_seeds(tmp_path):
     pruned = [t for t in ts if t.state.name == "PRUNED"]
     assert pruned, states(ts)
     for t in pruned:
-        assert t.params["run.max_episodes"] == 25 and len([k for k in t.user_attrs if k.startswith("seed.")]) < 3
+        assert t.params["run.max_episodes"] == 25 and len(t.user_attrs["seeds"]) < 3
     assert all(t.value == 1000 + t.params["run.max_episodes"] for t in ts if t.state.name == "COMPLETE")
+
+
+def test_the_wilcoxon_pruner_stops_a_clearly_bad_trial_before_its_last_seed(tmp_path):
+    # Each seed is one step. The grid runs a good point first (every seed unsolved in 5 episodes:
+    # 1005), then a point worse on every seed (1040): the signed-rank test against the best
+    # trial is sure after 4 pairs (one-sided p = 1/16 < 0.1), 2 seeds before the last.
+    args = study_args(
+        tmp_path,
+        "study.seeds=6",
+        "study.n_trials=null",
+        "~study.sampler",
+        "+study.sampler={_target_:grid}",
+        "~study.pruner",
+        "+study.pruner={_target_:wilcoxon,p_threshold:0.1}",
+        "~study.space",
+        "+study.space={run:{max_episodes:{kind:categorical,choices:[5,40]}}}",
+        tracking=False,
+    )
+    assert main(args) == 0
+    good, bad = load(f"sqlite:///{tmp_path / 'optuna.db'}").trials
+    assert good.state.name == "COMPLETE" and len(good.user_attrs["seeds"]) == 6
+    assert bad.params["run.max_episodes"] == 40 and bad.state.name == "PRUNED"
+    done = len(bad.user_attrs["seeds"])
+    assert done < 6 and sorted(bad.intermediate_values) == list(range(done))  # step = the seed

@@ -11,26 +11,30 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 
 from mcq.study.definition import StudyDefinition, baseline_config
-from mcq.study.objective import SeedResult, evaluate
+from mcq.study.objective import evaluate
 
-__all__ = ["Baseline", "baseline_attr", "stored_baseline", "latest_baseline", "evaluate_baseline"]
+__all__ = ["Baseline", "latest_baseline", "evaluate_baseline"]
+
+LATEST_ATTR = "mcq.baseline"
+"""Study user attribute naming the attribute of the baseline its last invocation used."""
 
 
+@dataclass(frozen=True)
 class Baseline:
-    def __init__(self, value: float, seeds: list[dict], values: dict):
-        self.value = value
-        self.seeds = seeds
-        """Per-seed results (``SeedResult`` as dicts)."""
-        self.values = values
-        """The tuned keys' values in the paper configuration."""
+    value: float
+    seeds: list
+    """Per-seed results (``SeedResult`` as dicts)."""
+    values: dict
+    """The tuned keys' values in the paper configuration."""
 
     def to_attr(self) -> dict:
         return {"value": self.value, "seeds": self.seeds, "values": self.values}
 
 
-def baseline_attr(defn: StudyDefinition, run_cfg: dict) -> str:
+def _attr(defn: StudyDefinition, run_cfg: dict) -> str:
     cfg = baseline_config(defn, run_cfg)
     payload = {
         "cfg": {k: v for k, v in cfg.items() if k != "tracking"},
@@ -40,33 +44,21 @@ def baseline_attr(defn: StudyDefinition, run_cfg: dict) -> str:
     return "baseline." + hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
-def stored_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline | None:
-    d = study.user_attrs.get(baseline_attr(defn, run_cfg))
-    return Baseline(d["value"], d["seeds"], d["values"]) if d else None
-
-
 def latest_baseline(study) -> Baseline | None:
     """The baseline the study's last invocation evaluated (what a comparison shows)."""
-    key = study.user_attrs.get("mcq.baseline")
-    d = study.user_attrs.get(key) if key else None
-    return Baseline(d["value"], d["seeds"], d["values"]) if d else None
+    d = study.user_attrs.get(study.user_attrs.get(LATEST_ATTR) or "")
+    return Baseline(**d) if d else None
 
 
 def evaluate_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline:
     """The stored baseline, or train it now and store it."""
-    key = baseline_attr(defn, run_cfg)
-    found = stored_baseline(study, defn, run_cfg)
-    if found is not None:
-        if study.user_attrs.get("mcq.baseline") != key:
-            study.set_user_attr("mcq.baseline", key)
-        return found
-    cfg = baseline_config(defn, run_cfg)
-    value, results = evaluate(cfg, defn)
-    b = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg))
-    study.set_user_attr(key, b.to_attr())
-    study.set_user_attr("mcq.baseline", key)
-    return b
-
-
-def seed_results(b: Baseline) -> list[SeedResult]:
-    return [SeedResult(**d) for d in b.seeds]
+    key = _attr(defn, run_cfg)
+    found = study.user_attrs.get(key)
+    if found is None:
+        cfg = baseline_config(defn, run_cfg)
+        value, results = evaluate(cfg, defn)
+        found = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg)).to_attr()
+        study.set_user_attr(key, found)
+    if study.user_attrs.get(LATEST_ATTR) != key:
+        study.set_user_attr(LATEST_ATTR, key)
+    return Baseline(**found)

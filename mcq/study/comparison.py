@@ -8,11 +8,11 @@ from the studies in the storage.
 
 from __future__ import annotations
 
-import time
-
-from mcq.settings import ConfigError, TrackingSettings
+from mcq.settings import ConfigError
 from mcq.study.definition import StudyDefinition
-from mcq.study.summary import best_trial, fmt, seed_values, state_counts
+from mcq.study.objective import SEEDS_ATTR
+from mcq.study.options import StudyOptions
+from mcq.study.summary import best_trial, fmt, state_counts
 
 __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure", "compare_studies"]
 
@@ -26,8 +26,7 @@ class ModalityBest:
         self.counts = state_counts(study)
         self.best = best_trial(study)
         self.params = defn.space.from_optuna(self.best.params) if self.best else {}
-        seeds = study.user_attrs.get("mcq.seeds", list(defn.seeds))  # the study's own, whatever this command says
-        self.seeds = seed_values(self.best.user_attrs, seeds) if self.best else []
+        self.seeds = (self.best.user_attrs.get(SEEDS_ATTR) or []) if self.best else []
         self.baseline = latest_baseline(study)
 
     @property
@@ -35,22 +34,24 @@ class ModalityBest:
         return self.best.value if self.best else None
 
 
-def load_bests(url: str, defn: StudyDefinition, modalities) -> list[ModalityBest]:
+def load_bests(options: StudyOptions, defn: StudyDefinition, modalities) -> list[ModalityBest]:
     import optuna
 
-    from mcq.study.storage import shown_url, sqlite_path
+    from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
 
+    url = resolve_url(options.storage)
     path = sqlite_path(url)
     if path is not None and not path.exists():
         raise ConfigError("study.storage", url, f"no study storage at {path}; run the studies first")
-    names = set(optuna.get_all_study_names(url))
+    storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
+    names = set(optuna.get_all_study_names(storage))
     out = []
     for m in modalities:
         name = f"{defn.definition}-{m}"
         if name not in names:
             there = ", ".join(sorted(names)) or "none"
             raise ConfigError("study.compare", m, f"no study '{name}' in {shown_url(url)}; studies there: {there}")
-        out.append(ModalityBest(m, optuna.load_study(study_name=name, storage=url), defn))
+        out.append(ModalityBest(m, optuna.load_study(study_name=name, storage=storage), defn))
     return out
 
 
@@ -80,7 +81,7 @@ def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
     return (
         f"comparison of '{defn.definition}' studies: "
         "best trial vs the paper's shared fixed parameters on the same seeds\n"
-        + "\n".join(f"  {b.modality}: {b.study.user_attrs.get('mcq.objective', '?')}" for b in bests)
+        + "\n".join(f"  {b.modality}: {(b.study.user_attrs.get('mcq.study') or {}).get('objective')}" for b in bests)
         + "\n"
         + "\n".join(lines)
     )
@@ -124,46 +125,38 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
     return fig
 
 
-def compare_studies(
-    url: str, defn: StudyDefinition, modalities, tracking: TrackingSettings | None, settings, echo=print
-) -> str | None:
+def compare_studies(defn: StudyDefinition, options: StudyOptions, settings, echo=print) -> str | None:
     """Print the comparison; log it to MLflow when tracking is on (returns the run id)."""
-    bests = load_bests(url, defn, modalities)
+    bests = load_bests(options, defn, options.compare)
     table = comparison_table(bests, defn)
     echo(table)
-    if tracking is None:
+    if not settings.tracking.enabled:
         return None
     import matplotlib.pyplot as plt
-    from mlflow.entities import Metric
-    from mlflow.tracking import MlflowClient
 
-    from mcq.study.storage import shown_url
+    from mcq.study.storage import resolve_url, shown_url
     from mcq.study.tracking import mlflow_name
-    from mcq.tracking import experiment_id, run_tags
+    from mcq.tracking import RunTracker, run_tags
 
-    client = MlflowClient(tracking_uri=tracking.uri)
-    exp = experiment_id(client, tracking.experiment, tracking.uri)
     tags = {
         **{k: v for k, v in run_tags(settings, settings.engine).items() if k not in ("modality", "engine")},
         "mcq.kind": "study-comparison",
         "study.definition": defn.definition,
-        "optuna.storage": shown_url(url),
-        "modalities": ",".join(modalities),
+        "optuna.storage": shown_url(resolve_url(options.storage)),
+        "modalities": ",".join(options.compare),
         "optuna.studies": ",".join(b.study.study_name for b in bests),
     }
-    run = client.create_run(exp, run_name=f"compare-{defn.definition}", tags=tags)
-    ts = int(time.time() * 1000)
-    metrics = []
-    for b in bests:
-        if b.value is not None:
-            metrics.append(Metric(mlflow_name(f"best_value.{b.modality}"), float(b.value), ts, 0))
-        if b.baseline is not None:
-            metrics.append(Metric(mlflow_name(f"paper_value.{b.modality}"), float(b.baseline.value), ts, 0))
-    client.log_batch(run.info.run_id, metrics=metrics)
-    client.log_text(run.info.run_id, table + "\n", "comparison.txt")
-    fig = comparison_figure(bests, defn)
-    client.log_figure(run.info.run_id, fig, "figures/comparison.png")
-    plt.close(fig)
-    client.set_terminated(run.info.run_id, "FINISHED")
-    echo(f"mcq.study: comparison logged as MLflow run {run.info.run_id} in experiment '{tracking.experiment}'")
-    return run.info.run_id
+    with RunTracker(settings.tracking, f"compare-{defn.definition}", {}, tags) as run:
+        metrics = {}
+        for b in bests:
+            if b.value is not None:
+                metrics[mlflow_name(f"best_value.{b.modality}")] = b.value
+            if b.baseline is not None:
+                metrics[mlflow_name(f"paper_value.{b.modality}")] = b.baseline.value
+        run.log_metrics(metrics)
+        run.client.log_text(run.run_id, table + "\n", "comparison.txt")
+        fig = comparison_figure(bests, defn)
+        run.client.log_figure(run.run_id, fig, "figures/comparison.png")
+        plt.close(fig)
+    echo(f"mcq.study: comparison logged as MLflow run {run.run_id} in experiment '{settings.tracking.experiment}'")
+    return run.run_id

@@ -5,28 +5,24 @@ the algorithms, how many trials and seeds, and how a trial is scored. The option
 invocation (storage, workers, ...) are kept apart in :mod:`mcq.study.options`, so that
 resuming a study from another machine cannot silently change what it measures: the parts
 that define the measurement are fingerprinted (:meth:`StudyDefinition.fingerprint`) and a
-resumed study must match them.
+resumed study must match them. Every key of a definition is given in its file (the shipped
+ones show them all); nothing here repeats a default.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Literal
 
 from mcq.settings import ConfigError, Settings, settings_from_dict
+from mcq.study.algorithms import Algorithm, parse_algorithm
 from mcq.study.search_space import SearchSpace, parse_space
+from mcq.study.typed import build, rule, typed_value
 
-__all__ = [
-    "DEFINITION_KEYS",
-    "STATISTICS",
-    "ObjectiveSpec",
-    "AlgorithmSpec",
-    "StudyDefinition",
-    "parse_definition",
-    "study_name",
-]
+__all__ = ["DEFINITION_KEYS", "Objective", "StudyDefinition", "parse_definition", "study_name", "baseline_config"]
 
 DEFINITION_KEYS = (
     "definition",
@@ -39,36 +35,15 @@ DEFINITION_KEYS = (
     "space",
     "baseline",
 )
-STATISTICS = ("mean", "median")
 
 
 @dataclass(frozen=True)
-class ObjectiveSpec:
-    statistic: str = "mean"
-    """How a trial's per-seed values combine: 'mean' or 'median'."""
-    unsolved_penalty: float = 1000.0
+class Objective:
+    statistic: Literal["mean", "median"]
+    """How a trial's per-seed values combine."""
+    unsolved_penalty: float = rule("a number of episodes >= 0", lambda v: v >= 0)
     """Episodes added to ``run.max_episodes`` for a seed that never solved, so that an unsolved
     seed always scores worse than any solved one."""
-
-
-@dataclass(frozen=True)
-class AlgorithmSpec:
-    """A sampler or pruner by name with its Optuna keyword options."""
-
-    name: str
-    options: tuple[tuple[str, Any], ...] = ()
-    seed: int = 0
-    declared: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
-    """The options given for every algorithm (checked even when another one is chosen)."""
-
-    def declared_options(self) -> dict[str, dict[str, Any]]:
-        out = {n: dict(o) for n, o in self.declared}
-        out.setdefault(self.name, self.kwargs)
-        return out
-
-    @property
-    def kwargs(self) -> dict[str, Any]:
-        return dict(self.options)
 
 
 @dataclass(frozen=True)
@@ -76,16 +51,32 @@ class StudyDefinition:
     definition: str
     """The file's name in ``studies/`` (set when the file is registered)."""
     n_trials: int
-    """Total trials of the study (complete, pruned and failed), however many invocations."""
+    """COMPLETE + PRUNED trials the study needs, however many invocations and workers."""
     seeds: tuple[int, ...]
     """Every trial trains once per seed, on the same seeds (the paper baseline too)."""
-    objective: ObjectiveSpec
-    sampler: AlgorithmSpec
-    pruner: AlgorithmSpec
+    objective: Objective
+    sampler: Algorithm
+    pruner: Algorithm
     space: SearchSpace
     baseline: dict = field(default_factory=dict)
     """Overlay on the run config that gives the paper's fixed parameters ({}: the config's own)."""
     description: str = ""
+
+    @property
+    def is_grid(self) -> bool:
+        return self.sampler.is_a("GridSampler")
+
+    def make_sampler(self, seed: int):
+        given = {"search_space": self.space.grid()} if self.is_grid else {}
+        if "seed" in inspect.signature(self.sampler.cls).parameters:
+            given["seed"] = seed
+        return self.sampler.build(**given)
+
+    def make_pruner(self):
+        given = {}
+        if self.pruner.is_a("HyperbandPruner") and "max_resource" not in dict(self.pruner.kwargs):
+            given["max_resource"] = len(self.seeds)
+        return self.pruner.build(**given)
 
     def unsolved_value(self, settings: Settings) -> float:
         return float(settings.run.max_episodes) + self.objective.unsolved_penalty
@@ -94,12 +85,7 @@ class StudyDefinition:
         """Hash of what the objective measures: run config (less seed and tracking), space, seeds, objective."""
         measured = {k: v for k, v in run_cfg.items() if k != "tracking"}
         measured["run"] = {k: v for k, v in measured.get("run", {}).items() if k != "seed"}
-        payload = {
-            "run": measured,
-            "space": raw.get("space"),
-            "seeds": list(self.seeds),
-            "objective": raw.get("objective"),
-        }
+        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds), "objective": raw["objective"]}
         return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def describe_objective(self, settings: Settings) -> str:
@@ -116,100 +102,47 @@ def study_name(definition: str, settings: Settings) -> str:
     return f"{definition}-{settings.modality.label}"
 
 
-def _mapping(key: str, value: Any, allowed: tuple[str, ...]) -> dict:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise ConfigError(key, value, f"allowed: a mapping with keys {', '.join(allowed)}")
-    for k in value:
-        if k not in allowed:
-            raise ConfigError(f"{key}.{k}", value[k], f"unknown key; allowed keys in '{key}': {', '.join(allowed)}")
-    return value
-
-
-def _algorithm(key: str, value: Any, names: tuple[str, ...], default: str, with_seed: bool) -> AlgorithmSpec:
-    """A sampler or pruner; ``options`` holds keyword arguments per algorithm name, so that
-    ``study.sampler.name=random`` on a command line drops the TPE options instead of failing."""
-    allowed = ("name", "options", "seed") if with_seed else ("name", "options")
-    d = _mapping(f"study.{key}", value, allowed)
-    name = d.get("name", default)
-    if name not in names:
-        raise ConfigError(f"study.{key}.name", name, f"allowed: {', '.join(names)}")
-    per_name = d.get("options") or {}
-    if not isinstance(per_name, dict):
-        raise ConfigError(
-            f"study.{key}.options", per_name, f"allowed: a mapping of {key} name -> Optuna keyword arguments"
-        )
-    for n, opts in per_name.items():
-        if n not in names:
-            raise ConfigError(f"study.{key}.options.{n}", opts, f"unknown {key}; allowed: {', '.join(names)}")
-        if not isinstance(opts, dict):
-            raise ConfigError(f"study.{key}.options.{n}", opts, "allowed: a mapping of Optuna keyword arguments")
-    options = per_name.get(name) or {}
-    seed = d.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"study.{key}.seed", seed, "allowed: an integer >= 0")
-    declared = tuple((n, tuple(sorted(o.items()))) for n, o in per_name.items())
-    return AlgorithmSpec(name, tuple(sorted(options.items())), seed, declared)
-
-
-def _seeds(value: Any) -> tuple[int, ...]:
+def _seeds(value) -> tuple[int, ...]:
+    allowed = "a count >= 1, or a non-empty list of distinct seeds >= 0"
     if isinstance(value, int) and not isinstance(value, bool):
         if value < 1:
-            raise ConfigError("study.seeds", value, "allowed: a count >= 1 or a list of seeds >= 0")
+            raise ConfigError("study.seeds", value, f"allowed: {allowed}")
         return tuple(range(value))
-    if not isinstance(value, list) or not value:
-        raise ConfigError("study.seeds", value, "allowed: a count >= 1 or a non-empty list of seeds >= 0")
-    for s in value:
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ConfigError("study.seeds", value, "allowed: a count >= 1 or a list of integers >= 0")
-    if len(set(value)) != len(value):
-        raise ConfigError("study.seeds", value, "allowed: each seed once")
-    return tuple(value)
+    seeds = typed_value("study.seeds", value, tuple[int, ...], allowed)
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ConfigError("study.seeds", value, f"allowed: {allowed}")
+    return seeds
 
 
 def parse_definition(raw: dict, run_cfg: dict) -> StudyDefinition:
     """Validate the definition part of the ``study`` section against the run config ``run_cfg``.
 
     Raises :class:`ConfigError` (one line naming key, value and what is allowed); the sampler
-    and pruner options are checked by building them (:mod:`mcq.study.sampler`, ``pruner``).
+    and pruner are built once here, so a bad keyword or a missing package fails before any trial.
     """
-    from mcq.study.pruner import PRUNERS, check_pruner
-    from mcq.study.sampler import SAMPLERS, check_sampler
-
+    for k in ("n_trials", "seeds", "objective", "sampler", "pruner", "space"):
+        if k not in raw:
+            raise ConfigError(f"study.{k}", "missing", "every study file gives it (see studies/tuned.yaml)")
     settings_from_dict(run_cfg)
-    space = parse_space(raw.get("space"), run_cfg)
-    seeds = _seeds(raw.get("seeds", 5))
-
-    obj = _mapping("study.objective", raw.get("objective"), ("statistic", "unsolved_penalty"))
-    statistic = obj.get("statistic", "mean")
-    if statistic not in STATISTICS:
-        raise ConfigError("study.objective.statistic", statistic, f"allowed: {', '.join(STATISTICS)}")
-    penalty = obj.get("unsolved_penalty", 1000)
-    if isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or penalty < 0:
-        raise ConfigError("study.objective.unsolved_penalty", penalty, "allowed: a number of episodes >= 0")
-
-    sampler = _algorithm("sampler", raw.get("sampler"), tuple(SAMPLERS), "tpe", with_seed=True)
-    pruner = _algorithm("pruner", raw.get("pruner"), tuple(PRUNERS), "median", with_seed=False)
-
-    n_trials = raw.get("n_trials")
+    space = parse_space(raw["space"], run_cfg)
+    seeds = _seeds(raw["seeds"])
+    objective = build(Objective, raw["objective"], "study.objective")
+    sampler = parse_algorithm("study.sampler", raw["sampler"], "tpe")
+    pruner = parse_algorithm("study.pruner", raw["pruner"], "median")
+    n_trials = raw["n_trials"]
     grid_size = None
-    if sampler.name == "grid":
+    if sampler.is_a("GridSampler"):
         for p in space.params:
             if p.kind != "categorical":
-                raise ConfigError(
-                    f"study.space.{p.key}.kind", p.kind, "the grid sampler needs kind: categorical (list choices)"
-                )
+                raise ConfigError(f"study.space.{p.key}.kind", p.kind, "the grid sampler needs kind: categorical")
         grid_size = 1
         for p in space.params:
             grid_size *= len(p.choices)
-        if n_trials is None:
-            n_trials = grid_size
-    if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
-        raise ConfigError("study.n_trials", n_trials, "allowed: an integer >= 1")
-    if grid_size is not None and n_trials > grid_size:
-        raise ConfigError("study.n_trials", n_trials, f"the grid has {grid_size} points; allowed: 1 ... {grid_size}")
-
+        n_trials = grid_size if n_trials is None else n_trials
+    n_trials = typed_value("study.n_trials", n_trials, int, "an integer >= 1")
+    if n_trials < 1 or (grid_size is not None and n_trials > grid_size):
+        upto = f"1 ... {grid_size} (the grid has {grid_size} points)" if grid_size else "an integer >= 1"
+        raise ConfigError("study.n_trials", n_trials, f"allowed: {upto}")
     baseline = raw.get("baseline") or {}
     if not isinstance(baseline, dict):
         raise ConfigError("study.baseline", baseline, "allowed: a mapping overlaid on the run config")
@@ -217,20 +150,19 @@ def parse_definition(raw: dict, run_cfg: dict) -> StudyDefinition:
         settings_from_dict(_overlay(run_cfg, baseline))
     except ConfigError as exc:
         raise ConfigError(f"study.baseline.{exc.key}", exc.value, exc.allowed) from None
-
     defn = StudyDefinition(
         definition=str(raw.get("definition") or "study"),
         n_trials=n_trials,
         seeds=seeds,
-        objective=ObjectiveSpec(statistic, float(penalty)),
+        objective=objective,
         sampler=sampler,
         pruner=pruner,
         space=space,
         baseline=baseline,
         description=str(raw.get("description") or ""),
     )
-    check_sampler(defn)
-    check_pruner(defn)
+    defn.make_sampler(sampler.seed)
+    defn.make_pruner()
     return defn
 
 

@@ -2,18 +2,19 @@
 
 The question a study answers is "how many episodes does this modality need", so the score is
 ``episodes_to_solve`` itself; a seed that never solves counts ``run.max_episodes`` plus a
-stated penalty, so that it ranks below every seed that solved. After each seed the running
-statistic is reported (step = seeds done) and the pruner may stop the trial there: most of a
-study's poor trials cost one seed instead of all of them. Each seed's outcome is stored on the
-trial as it finishes, so a pruned or failed trial keeps what it measured.
+stated penalty, so that it ranks below every seed that solved. Each seed is one step for the
+pruner: after it the trial reports the running statistic (step = seeds done), or, for the
+Wilcoxon pruner, which pairs trials seed by seed, that seed's own value (step = the seed).
+The seeds' outcomes are stored on the trial (user attribute ``seeds``) as they finish, so a
+pruned or failed trial keeps what it measured.
 
 Training goes through :func:`mcq.training.train` (whichever engine it picks); no MLflow here.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
+import os
+import socket
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -22,7 +23,12 @@ from mcq.metrics import summary_metrics
 from mcq.settings import settings_from_dict
 from mcq.study.definition import StudyDefinition
 
-__all__ = ["SeedResult", "aggregate", "evaluate", "trial_objective", "seed_attr"]
+__all__ = ["SeedResult", "aggregate", "evaluate", "TrialObjective", "SEEDS_ATTR", "ERROR_ATTR"]
+
+SEEDS_ATTR = "seeds"
+"""Trial user attribute: the finished seeds' results, a list of :class:`SeedResult` dicts."""
+ERROR_ATTR = "error"
+"""Trial user attribute: why the trial failed, set by its own worker (a stale trial has none)."""
 
 
 @dataclass(frozen=True)
@@ -38,11 +44,6 @@ class SeedResult:
 
     def to_attr(self) -> dict:
         return asdict(self)
-
-
-def seed_attr(seed: int) -> str:
-    """The trial user attribute that holds one seed's result."""
-    return f"seed.{seed}"
 
 
 def aggregate(values, statistic: str) -> float:
@@ -61,47 +62,59 @@ def run_seed(cfg: dict, seed: int, defn: StudyDefinition) -> SeedResult:
     solved = "episodes_to_solve" in summary
     value = summary["episodes_to_solve"] if solved else defn.unsolved_value(settings)
     return SeedResult(
-        seed=seed,
-        value=float(value),
-        solved=solved,
-        episodes=result.episodes,
-        max_win_streak=int(summary["max_win_streak"]),
-        train_seconds=float(result.train_seconds),
-        engine=result.engine,
+        seed, float(value), solved, result.episodes, int(summary["max_win_streak"]), result.train_seconds, result.engine
     )
 
 
-def evaluate(
-    cfg: dict, defn: StudyDefinition, after_seed: Callable[[int, SeedResult, float], None] | None = None
-) -> tuple[float, list[SeedResult]]:
-    """Train ``cfg`` on every seed of the study; ``after_seed(done, result, running)`` may raise to stop."""
+def evaluate(cfg: dict, defn: StudyDefinition, after_seed=None) -> tuple[float, list[SeedResult]]:
+    """Train ``cfg`` on every seed of the study; ``after_seed(results)`` may raise to stop."""
     results: list[SeedResult] = []
     for seed in defn.seeds:
-        r = run_seed(cfg, seed, defn)
-        results.append(r)
-        running = aggregate([x.value for x in results], defn.objective.statistic)
+        results.append(run_seed(cfg, seed, defn))
         if after_seed is not None:
-            after_seed(len(results), r, running)
-    return aggregate([x.value for x in results], defn.objective.statistic), results
+            after_seed(results)
+    return aggregate([r.value for r in results], defn.objective.statistic), results
 
 
-def trial_objective(defn: StudyDefinition, run_cfg: dict):
-    """The Optuna objective of a study: ``objective(trial) -> float`` (raises TrialPruned)."""
-    import optuna
+class TrialObjective:
+    """The Optuna objective of a study; remembers the trial it runs (see :mod:`mcq.study.worker`)."""
 
-    def objective(trial) -> float:
-        values = defn.space.suggest(trial)
-        cfg = defn.space.apply(run_cfg, values)
+    def __init__(self, defn: StudyDefinition, run_cfg: dict, per_seed_steps: bool):
+        self.defn, self.run_cfg, self.per_seed_steps = defn, run_cfg, per_seed_steps
+        self.trial_id: int | None = None
+        self.worker = f"{socket.gethostname()}:{os.getpid()}"
 
-        def after_seed(done: int, r: SeedResult, running: float) -> None:
-            trial.set_user_attr(seed_attr(r.seed), r.to_attr())
-            trial.report(running, step=done)
-            if done < len(defn.seeds) and trial.should_prune():
-                raise optuna.TrialPruned(f"pruned after {done} of {len(defn.seeds)} seeds at {running:g}")
+    def __call__(self, trial) -> float:
+        import optuna
 
-        started = time.perf_counter()
-        value, _ = evaluate(cfg, defn, after_seed)
-        trial.set_user_attr("objective_seconds", time.perf_counter() - started)
-        return value
+        self.trial_id = trial._trial_id  # Optuna's own handle; the worker asks the storage about it
+        defn = self.defn
+        trial.set_user_attr("worker", self.worker)
+        for inherited in (SEEDS_ATTR, ERROR_ATTR):  # a re-run trial starts with its original's attributes
+            if trial.user_attrs.get(inherited) is not None:
+                trial.set_user_attr(inherited, None)
+        try:
+            cfg = defn.space.apply(self.run_cfg, defn.space.suggest(trial))
 
-    return objective
+            def after_seed(results: list[SeedResult]) -> None:
+                trial.set_user_attr(SEEDS_ATTR, [r.to_attr() for r in results])
+                last = results[-1]
+                if self.per_seed_steps:
+                    trial.report(last.value, step=last.seed)
+                else:
+                    trial.report(aggregate([r.value for r in results], defn.objective.statistic), step=len(results))
+                if len(results) < len(defn.seeds) and trial.should_prune():
+                    raise optuna.TrialPruned(f"pruned after {len(results)} of {len(defn.seeds)} seeds")
+
+            value, _ = evaluate(cfg, defn, after_seed)
+            return value
+        except optuna.TrialPruned:
+            raise
+        except optuna.exceptions.UpdateFinishedTrialError:
+            raise  # the trial went stale while this worker was stopped: nothing to record
+        except KeyboardInterrupt as exc:
+            trial.set_user_attr(ERROR_ATTR, f"interrupted ({exc or 'SIGINT'})")
+            raise
+        except Exception as exc:
+            trial.set_user_attr(ERROR_ATTR, f"{type(exc).__name__}: {exc}"[:2000])
+            raise

@@ -1,49 +1,64 @@
 """The Optuna storage a study lives in: an embedded SQLite file by default, any SQLAlchemy URL.
 
-Always Optuna's RDB storage, because only it has a heartbeat: a trial whose worker was killed
-stops sending one, and the next worker (or the next invocation) marks it failed instead of
-leaving it RUNNING forever. SQLite runs in WAL mode with ``synchronous=NORMAL`` so that several
-worker processes on one machine can write without blocking readers, and a commit costs no
-fsync (a crash may lose the last commits, never corrupt the file); that brings a trial's
-storage traffic from ~100 ms down to ~20 ms. PostgreSQL (``postgresql://user@host/db``) is
-the storage for several machines.
+Always Optuna's RDB storage with its heartbeat on: a running trial records a heartbeat every
+``study.heartbeat_seconds``; one silent for ``study.grace_seconds`` (its worker was killed,
+or stopped) is failed by the next worker or invocation, and Optuna's
+``RetryHeartbeatStaleTrialCallback`` queues its parameters again as a new trial, so no point
+is lost. SQLite runs in WAL mode with ``synchronous=NORMAL`` so that worker processes on one
+machine write without blocking readers and a commit costs no fsync (a crash may lose the
+last commits, never corrupt the file). PostgreSQL is the storage for several machines;
+``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick psycopg 3).
+
+A storage that cannot be reached or written is one line within seconds (:class:`StorageDown`,
+exit 1), never a driver's traceback after minutes of retries.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import time
-import warnings
 from pathlib import Path
 
 from mcq.settings import ConfigError
 
-__all__ = ["DEFAULT_STORAGE", "resolve_url", "open_storage", "shown_url", "sqlite_path"]
+__all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "shown_url", "sqlite_path"]
 
 DEFAULT_STORAGE = "sqlite:///studies/storage/optuna.db"
 """Relative to the launch folder, like MLflow's default ``sqlite:///mlflow.db``."""
 
 SUPPORTED = ("sqlite", "postgresql", "mysql")
+CONNECT_TIMEOUT_SECONDS = 5
+"""How long a server may take to answer (so that a down one is reported within 15 s)."""
+SQLITE_LOCK_SECONDS = 60
+"""How long a SQLite writer waits for another process's lock (sqlite's default of 5 s is short for 2+ writers)."""
+
+
+class StorageDown(RuntimeError):
+    """The storage is well formed but cannot be reached or written."""
+
+    def __init__(self, url: str, problem: str):
+        super().__init__(f"study.storage={shown_url(url)} cannot be used: {problem}")
 
 
 def resolve_url(storage: str | None) -> str:
-    """The storage URL, checked (raises :class:`ConfigError` for a URL that cannot work)."""
+    """The storage URL, checked and with a driver that is installed (raises :class:`ConfigError`)."""
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import ArgumentError
 
     url = storage or DEFAULT_STORAGE
+    allowed = "allowed: sqlite:///<file>, postgresql://user@host/db, postgresql+psycopg2://..."
     try:
         parsed = make_url(url)
     except ArgumentError:
-        raise ConfigError(
-            "study.storage", url, f"not a SQLAlchemy URL; allowed: {', '.join(s + '://...' for s in SUPPORTED)}"
-        ) from None
+        raise ConfigError("study.storage", url, f"not a SQLAlchemy URL; {allowed}") from None
     backend = parsed.get_backend_name()
     if backend not in SUPPORTED:
-        raise ConfigError("study.storage", shown_url(url), f"allowed backends: {', '.join(SUPPORTED)}")
+        raise ConfigError("study.storage", shown_url(url), f"allowed backends: {', '.join(SUPPORTED)}; {allowed}")
     if backend == "sqlite" and (not parsed.database or parsed.database == ":memory:"):
-        raise ConfigError(
-            "study.storage", url, "an in-memory SQLite cannot be shared or resumed; allowed: sqlite:///<file>"
-        )
+        raise ConfigError("study.storage", url, "an in-memory SQLite cannot be shared or resumed; " + allowed)
+    if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg") is None:
+        parsed = parsed.set(drivername="postgresql+psycopg2")  # the driver mcq depends on
+        url = parsed.render_as_string(hide_password=False)
     return url
 
 
@@ -55,7 +70,7 @@ def sqlite_path(url: str) -> Path | None:
 
 
 def shown_url(url: str) -> str:
-    """The URL with any password masked, for logs and MLflow."""
+    """The URL with any password masked, for messages and MLflow."""
     from sqlalchemy.engine import make_url
 
     try:
@@ -64,42 +79,63 @@ def shown_url(url: str) -> str:
         return url
 
 
-def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
-    """An :class:`optuna.storages.RDBStorage` with the heartbeat on (creates a SQLite file's folder)."""
-    import optuna
-    from optuna.exceptions import ExperimentalWarning
+def _first_line(exc: BaseException) -> str:
+    cause = getattr(exc, "orig", None) or exc
+    text = " ".join(str(cause).split())
+    return text[:300] or type(cause).__name__
+
+
+def _engine_kwargs(url: str) -> dict:
+    if sqlite_path(url) is not None:
+        return {"connect_args": {"timeout": SQLITE_LOCK_SECONDS}}
+    return {"connect_args": {"connect_timeout": CONNECT_TIMEOUT_SECONDS}}  # psycopg2's and pymysql's keyword
+
+
+def _check_reachable(url: str) -> None:
+    """Connect once and write nothing: a down server or an unwritable file fails here, fast."""
+    import sqlalchemy
 
     path = sqlite_path(url)
-    engine_kwargs = {}
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # Several processes write; wait for a lock instead of failing after sqlite's default 5 s.
-        engine_kwargs = {"connect_args": {"timeout": 60}}
-    from sqlalchemy.exc import DBAPIError
+    try:
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool, **_engine_kwargs(url))
+        with engine.connect() as conn:
+            if path is not None:
+                conn.exec_driver_sql("PRAGMA journal_mode=WAL")  # a property of the file: needs it writable
+        engine.dispose()
+    except (OSError, sqlalchemy.exc.SQLAlchemyError) as exc:
+        raise StorageDown(url, _first_line(exc)) from None
 
-    for attempt in range(6):
+
+def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
+    """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
+    import optuna
+    from sqlalchemy.exc import SQLAlchemyError
+
+    _check_reachable(url)
+    for attempt in range(5):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ExperimentalWarning)
-                storage = optuna.storages.RDBStorage(
-                    url, engine_kwargs=engine_kwargs, heartbeat_interval=heartbeat_seconds, grace_period=grace_seconds
-                )
+            storage = optuna.storages.RDBStorage(
+                url,
+                engine_kwargs=_engine_kwargs(url),
+                heartbeat_interval=heartbeat_seconds,
+                grace_period=grace_seconds,
+                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(),
+            )
             break
-        except DBAPIError:
-            # Two commands (machines) that open a new, empty database at once both create
-            # Optuna's tables; the loser's CREATE fails. The tables exist then: try again.
-            if attempt == 5:
-                raise
+        except SQLAlchemyError as exc:
+            # Two commands opening a new, empty database at once both create Optuna's tables,
+            # and the loser's CREATE fails; the tables exist then, so the next attempt works.
+            if attempt == 4:
+                raise StorageDown(url, _first_line(exc)) from None
             time.sleep(0.3 * (attempt + 1))
-    if path is not None:
+    if sqlite_path(url) is not None:
         from sqlalchemy import event
 
         @event.listens_for(storage.engine, "connect")
-        def _pragmas(dbapi_conn, _record):  # every new connection of this process
-            cur = dbapi_conn.cursor()
-            cur.execute("PRAGMA journal_mode=WAL")
-            cur.execute("PRAGMA synchronous=NORMAL")
-            cur.close()
+        def _no_fsync(dbapi_conn, _record):  # per connection; WAL itself was set on the file above
+            dbapi_conn.execute("PRAGMA synchronous=NORMAL")
 
-        storage.engine.dispose()  # connections opened while creating the schema lack the pragmas
+        storage.engine.dispose()  # connections opened while creating the schema lack the pragma
     return storage

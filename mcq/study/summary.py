@@ -6,22 +6,19 @@ from optuna.trial import TrialState
 
 from mcq.settings import Settings
 from mcq.study.definition import StudyDefinition
+from mcq.study.objective import SEEDS_ATTR
 
-__all__ = ["fmt", "state_counts", "best_trial", "seed_values", "summary_table"]
+__all__ = ["fmt", "state_counts", "best_trial", "summary_table"]
 
 
 def fmt(v) -> str:
-    if isinstance(v, bool) or v is None:
-        return str(v)
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def state_counts(study) -> dict[str, int]:
     out = {"COMPLETE": 0, "PRUNED": 0, "FAIL": 0, "RUNNING": 0, "WAITING": 0}
     for t in study.get_trials(deepcopy=False):
-        out[t.state.name] = out.get(t.state.name, 0) + 1
+        out[t.state.name] += 1
     return out
 
 
@@ -30,52 +27,38 @@ def best_trial(study):
     return min(done, key=lambda t: (t.value, t.number)) if done else None
 
 
-def seed_values(attrs: dict, seeds) -> list:
-    """Per-seed results in seed order, from trial user attributes (None where not trained)."""
-    return [attrs.get(f"seed.{s}") for s in seeds]
-
-
 def _seeds_text(results) -> str:
-    return " ".join(
-        "-" if r is None else fmt(int(r["value"]) if float(r["value"]).is_integer() else r["value"]) for r in results
-    )
+    return " ".join(fmt(int(r["value"]) if float(r["value"]).is_integer() else r["value"]) for r in results) or "-"
 
 
 def _solved_text(results) -> str:
-    done = [r for r in results if r is not None]
-    return f"{sum(1 for r in done if r['solved'])}/{len(done)}"
+    return f"{sum(1 for r in results if r['solved'])}/{len(results)}" if results else "-"
 
 
 def summary_table(study, defn: StudyDefinition, settings: Settings, baseline=None) -> str:
-    counts = state_counts(study)
+    c = state_counts(study)
     best = best_trial(study)
     head = (
-        f"study {study.study_name}: {sum(counts[s] for s in ('COMPLETE', 'PRUNED', 'FAIL'))} of {defn.n_trials} trials "
-        f"({counts['COMPLETE']} complete, {counts['PRUNED']} pruned, {counts['FAIL']} failed"
-        + (f", {counts['RUNNING']} running" if counts["RUNNING"] else "")
-        + f"), modality {settings.modality.label}\n"
-        f"objective: {defn.describe_objective(settings)}\n"
+        f"study {study.study_name}: {c['COMPLETE'] + c['PRUNED']} of {defn.n_trials} trials "
+        f"({c['COMPLETE']} complete, {c['PRUNED']} pruned; besides them {c['FAIL']} failed"
+        + (f", {c['RUNNING']} running" if c["RUNNING"] else "")
+        + (f", {c['WAITING']} queued" if c["WAITING"] else "")
+        + f"), modality {settings.modality.label}\nobjective: {defn.describe_objective(settings)}\n"
     )
     best_vals = defn.space.from_optuna(best.params) if best else {}
     paper_vals = baseline.values if baseline else {}
-    best_name = f"best (trial {best.number})" if best else "best (none complete)"
+    best_seeds = (best.user_attrs.get(SEEDS_ATTR) or []) if best else []
+    paper_seeds = baseline.seeds if baseline else []
     rows = [
         (p.label, p.describe(), fmt(best_vals.get(p.label, "-")), fmt(paper_vals.get(p.label, "-")))
         for p in defn.space.params
     ]
-    b_seeds = baseline.seeds if baseline else None
-    t_seeds = seed_values(best.user_attrs, defn.seeds) if best else None
     rows += [
         ("objective", "", fmt(best.value) if best else "-", fmt(baseline.value) if baseline else "not evaluated"),
-        (
-            "per seed",
-            ",".join(map(str, defn.seeds)),
-            _seeds_text(t_seeds) if t_seeds else "-",
-            _seeds_text(b_seeds) if b_seeds else "-",
-        ),
-        ("seeds solved", "", _solved_text(t_seeds) if t_seeds else "-", _solved_text(b_seeds) if b_seeds else "-"),
+        ("per seed", ",".join(map(str, defn.seeds)), _seeds_text(best_seeds), _seeds_text(paper_seeds)),
+        ("seeds solved", "", _solved_text(best_seeds), _solved_text(paper_seeds)),
     ]
-    head_row = ("", "searched", best_name, "paper")
+    head_row = ("", "searched", f"best (trial {best.number})" if best else "best (none complete)", "paper")
     widths = [max(len(r[i]) for r in [head_row, *rows]) for i in range(3)]
     lines = [f"{a:<{widths[0]}}  {b:<{widths[1]}}  {c:>{widths[2]}}  {d}".rstrip() for a, b, c, d in [head_row, *rows]]
     return head + "\n".join(lines)

@@ -1,15 +1,23 @@
-"""One worker: claim a trial, train it on its seeds, tell Optuna; repeat.
+"""One worker process: load the study and run Optuna's own loop, ``study.optimize``, until the budget.
 
-``study.workers=N`` starts N of these as processes (spawned, so that none inherits another's
-database connections); one worker runs in the command's own process. They coordinate only
-through the storage: the budget lock hands out trials (:mod:`mcq.study.trial_budget`), the
-heartbeat marks a dead worker's trial stale (:mod:`mcq.study.heartbeat`). Workers do not
-touch MLflow: the command's process logs their finished trials (:class:`mcq.study.tracking.ChildRuns`).
+``study.workers=N`` starts N of these (spawned, so that none inherits another's database
+connections); with one, it runs in the command's own process. Workers share only the
+storage. Optuna does the rest: the heartbeat thread per trial, failing stale trials before
+each new one (its ``RetryHeartbeatStaleTrialCallback`` queues their parameters again),
+WAITING trials (the grid, re-runs) before sampling, and ``MaxTrialsCallback`` to stop once
+COMPLETE + PRUNED trials reach ``n_trials``. Each worker stops at its next trial boundary,
+so a study ends with at most ``workers - 1`` more trials than ``n_trials``.
 
-Ctrl-C (SIGINT) or SIGTERM while a trial trains ends that trial as FAIL with the reason
-recorded and stops the worker; arriving anywhere else (asking, telling, logging) it lets that
-step finish first, so a signal never leaves a half-told trial. Completed trials are already
-in the storage and are never lost.
+What Optuna cannot do is written here, each piece small:
+
+- the sampler's seed per process (:func:`process_seed`), recorded in the study;
+- a worker that was stopped (SIGSTOP, a suspended laptop) past the grace period finds its
+  trial failed and re-queued by another worker; Optuna's ``tell`` then raises. The worker
+  drops the stale result with one warning and goes on with the next trial;
+- Ctrl-C or SIGTERM ends the running trial as FAIL ("interrupted") and queues its
+  parameters again, as a stale trial's are, so that a grid loses no point;
+- a study whose trials all fail by their own error would never reach its budget: the
+  worker stops once :data:`FAILURES_PER_TRIAL` x ``n_trials`` trials have failed so.
 """
 
 from __future__ import annotations
@@ -17,16 +25,20 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import sys
 import time
-import traceback
-import warnings
-from dataclasses import dataclass, field
+import zlib
+from dataclasses import dataclass
 
-from optuna.trial import TrialState
+import numpy as np
 
 from mcq.study.definition import StudyDefinition
+from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 
-__all__ = ["WorkerJob", "WorkerStats", "run_worker", "run_workers"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted"]
+
+FAILURES_PER_TRIAL = 10
+"""A study gives up after this many trials per ``n_trials`` failed by their own error (a bad space)."""
 
 
 @dataclass(frozen=True)
@@ -39,256 +51,184 @@ class WorkerJob:
     grace_seconds: int
     definition: StudyDefinition
     run_cfg: dict
-    trials_before: int
+    creator: bool
+    """Whether this command created the study: its workers take the seeds of a fresh study."""
 
 
-@dataclass
-class WorkerStats:
-    worker: int
-    trials: int = 0
-    states: dict = field(default_factory=dict)
-    seconds: float = 0.0
-    objective_seconds: float = 0.0
-    lock_seconds: float = 0.0
-    interrupted: bool = False
-    error: str | None = None
+def process_seed(job: WorkerJob, index: int) -> tuple[int, list[int]]:
+    """The sampler seed of worker ``index`` of this command, and the values it came from.
 
-
-class _Signals:
-    """SIGINT/SIGTERM: raise only while a trial trains; elsewhere just ask the loop to stop."""
-
-    def __init__(self):
-        self.stop = False
-        self.interruptible = False
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        self.stop = True
-        if self.interruptible:
-            self.interruptible = False
-            raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False
-
-
-def _quiet():
-    import optuna
-    from optuna.exceptions import ExperimentalWarning
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    warnings.filterwarnings("ignore", category=ExperimentalWarning)
-    warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed")
-    warnings.filterwarnings("ignore", message="The ``noload`` loader strategy")
-
-
-def run_worker(
-    job: WorkerJob, index: int, echo=print, handle_signals: bool = True, after_trial=None, in_process: bool = True
-) -> WorkerStats:
-    """The worker loop; returns its statistics (never raises for a failing trial).
-
-    ``after_trial()`` runs after each trial is told (the in-process worker logs its child run there).
+    Two processes with one seed propose the same points. The command that created the study
+    (Optuna lets exactly one create it) gives its workers the values 0, 1, ...: a fresh
+    one-process study is reproducible. Any other process (a resume, a second command started
+    at the same moment, another machine) adds its host, process id and start time, which no
+    other process shares.
     """
-    import optuna
-
-    from mcq.study.heartbeat import COMMAND_ATTR, STARTED_ATTR, Heartbeat, fail_stale
-    from mcq.study.objective import trial_objective
-    from mcq.study.pruner import build_pruner
-    from mcq.study.sampler import build_sampler, worker_seed
-    from mcq.study.storage import open_storage
-    from mcq.study.trial_budget import StudyLock, claim_trial
-
-    _quiet()
-    started = time.perf_counter()
-    stats = WorkerStats(worker=index)
-    defn = job.definition
-    storage = open_storage(job.storage_url, job.heartbeat_seconds, job.grace_seconds)
-    sampler = build_sampler(defn, seed=worker_seed(defn, index, job.trials_before))
-    study = optuna.load_study(study_name=job.study_name, storage=storage, sampler=sampler, pruner=build_pruner(defn))
-    study_id = storage.get_study_id_from_name(job.study_name)
-    lock = StudyLock(job.storage_url, job.study_name)
-    objective = trial_objective(defn, job.run_cfg)
-    worker_id = f"{socket.gethostname()}:{os.getpid()}"
-    # The command that logs this worker's trials: the spawning process, or this one in-process.
-    command_id = f"{socket.gethostname()}:{os.getpid() if in_process else os.getppid()}"
-
-    def claimed(trial):
-        trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
-        storage.record_heartbeat(trial_id)
-        trial.set_user_attr(COMMAND_ATTR, command_id)
-        trial.set_user_attr(STARTED_ATTR, worker_id)  # last, after the beat: see heartbeat.fail_stale
-        claimed.trial_id = trial_id
-
-    signals = _Signals() if handle_signals else None
-    try:
-        if signals:
-            signals.__enter__()
-        while not (signals and signals.stop):
-            fail_stale(study, storage, job.grace_seconds)
-            trial = claim_trial(study, lock, defn.n_trials, claimed)
-            if trial is None:
-                break
-            t0 = time.perf_counter()
-            value, state = None, TrialState.COMPLETE
-            interrupted = False
-            with Heartbeat(storage, claimed.trial_id):
-                try:
-                    if signals:
-                        signals.interruptible = True
-                        if signals.stop:
-                            raise KeyboardInterrupt("stop requested")
-                    value = objective(trial)
-                except optuna.TrialPruned:
-                    state = TrialState.PRUNED
-                except KeyboardInterrupt as exc:
-                    state, interrupted = TrialState.FAIL, True
-                    _record_error(trial, f"interrupted ({exc or 'KeyboardInterrupt'})")
-                except Exception as exc:
-                    state = TrialState.FAIL
-                    _record_error(trial, f"{type(exc).__name__}: {exc}")
-                finally:
-                    if signals:
-                        signals.interruptible = False
-            stats.objective_seconds += time.perf_counter() - t0
-            frozen = _tell(
-                study, storage, claimed.trial_id, trial, value if state == TrialState.COMPLETE else None, state
-            )
-            stats.trials += 1
-            stats.states[frozen.state.name] = stats.states.get(frozen.state.name, 0) + 1
-            echo(_line(job.study_name, frozen, time.perf_counter() - t0))
-            if after_trial is not None:
-                after_trial()
-            if interrupted:
-                stats.interrupted = True
-                break
-    except KeyboardInterrupt:
-        stats.interrupted = True
-    finally:
-        if signals:
-            signals.__exit__(None, None, None)
-            stats.interrupted = stats.interrupted or signals.stop
-        lock.close()
-        stats.lock_seconds = lock.wait_seconds
-        stats.seconds = time.perf_counter() - started
-    return stats
+    unique = [index] if job.creator else [index, zlib.crc32(socket.gethostname().encode()), os.getpid(), time.time_ns()]
+    seed = int(np.random.SeedSequence([job.definition.sampler.seed, *unique]).generate_state(1)[0])
+    return seed, unique
 
 
-def _tell(study, storage, trial_id: int, trial, value, state):
-    """``study.tell``, also when the sampler asks the study to stop.
+def counted(study) -> int:
+    """Trials that count towards ``n_trials``."""
+    from optuna.trial import TrialState
 
-    The grid sampler calls ``study.stop()`` once the last grid point is told, which Optuna only
-    allows inside ``optimize``; the trial is stored before that (``tell`` stores it in a
-    ``finally``), and the trial budget ends the study anyway, so the refusal is dropped.
-    """
-    try:
-        return study.tell(trial, value, state=state)
-    except RuntimeError as exc:
-        if "Study.stop" not in str(exc):
-            raise
-        return storage.get_trial(trial_id)
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
 
 
-def _record_error(trial, message: str) -> None:
-    try:
-        trial.set_user_attr("error", message[:2000])
-    except Exception:  # the storage itself may be what failed; Optuna still records FAIL
-        pass
+def _own_errors(study) -> int:
+    from optuna.trial import TrialState
+
+    failed = study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
+    return sum(1 for t in failed if t.user_attrs.get(ERROR_ATTR) and not t.user_attrs[ERROR_ATTR].startswith("interr"))
 
 
-def _line(study_name: str, t, seconds: float) -> str:
-    seeds = sum(1 for k in t.user_attrs if k.startswith("seed."))
-    if t.state == TrialState.COMPLETE:
+def _line(study_name: str, t) -> str:
+    seconds = (t.datetime_complete - t.datetime_start).total_seconds() if t.datetime_complete else 0.0
+    if t.state.name == "COMPLETE":
         what = f"complete, objective {t.value:g}"
-    elif t.state == TrialState.PRUNED:
-        what = f"pruned after {seeds} seed(s) at {t.value:g}" if t.value is not None else "pruned"
+    elif t.state.name == "PRUNED":
+        what = f"pruned after {len(t.user_attrs.get(SEEDS_ATTR) or [])} seed(s)"
     else:
-        what = f"FAILED: {t.user_attrs.get('error', 'unknown error')}"
+        what = f"FAILED: {t.user_attrs.get(ERROR_ATTR) or 'unknown error'}"
     return f"mcq.study: {study_name} trial {t.number}: {what} ({seconds:.1f} s)"
 
 
-def _process_main(job: WorkerJob, index: int, queue) -> None:
-    """Entry point of a spawned worker process: run the loop, hand the statistics back."""
+def run_worker(job: WorkerJob, index: int, echo=print) -> None:
+    """Optimise until the study has ``n_trials``; raises KeyboardInterrupt when interrupted."""
+    import optuna
+    from optuna.study import MaxTrialsCallback
+    from optuna.trial import TrialState
+
+    from mcq.study.storage import open_storage
+
+    # The line per trial below replaces Optuna's own (a failed trial's would add a traceback).
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    defn = job.definition
+    storage = open_storage(job.storage_url, job.heartbeat_seconds, job.grace_seconds)
+    seed, unique = process_seed(job, index)
+    study = optuna.load_study(
+        study_name=job.study_name, storage=storage, sampler=defn.make_sampler(seed), pruner=defn.make_pruner()
+    )
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    study.set_user_attr(f"mcq.sampler_seed.{worker}", {"seed": seed, "from": [defn.sampler.seed, *unique]})
+    objective = TrialObjective(defn, job.run_cfg, per_seed_steps=defn.pruner.is_a("WilcoxonPruner"))
+
+    most_errors = FAILURES_PER_TRIAL * defn.n_trials
+
+    def stop_on_own_errors(study, trial) -> None:
+        if trial.state == TrialState.FAIL and _own_errors(study) >= most_errors:
+            echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
+            study.stop()
+
+    callbacks = [
+        MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED)),
+        stop_on_own_errors,
+        lambda study, trial: echo(_line(job.study_name, trial)),
+    ]
+    while counted(study) < defn.n_trials and _own_errors(study) < most_errors:
+        try:
+            study.optimize(objective, catch=(Exception,), callbacks=callbacks)
+            return
+        except KeyboardInterrupt:
+            _requeue_interrupted(study, storage, objective.trial_id)
+            raise
+        except Exception:
+            trial = storage.get_trial(objective.trial_id) if objective.trial_id is not None else None
+            if trial is None or trial.state != TrialState.FAIL or trial.user_attrs.get(ERROR_ATTR):
+                raise
+            echo(
+                f"mcq.study: warning: {job.study_name} trial {trial.number} went stale while this worker was "
+                f"stopped (no heartbeat for study.grace_seconds={job.grace_seconds}); its result is dropped, "
+                "a new trial re-runs its parameters"
+            )
+            objective.trial_id = None
+
+
+def _requeue_interrupted(study, storage, trial_id: int | None) -> None:
+    """Queue an interrupted trial's parameters again, with the callback that re-runs stale ones."""
+    if trial_id is None:
+        return
+    trial = storage.get_trial(trial_id)
+    if trial.state.name == "FAIL" and str(trial.user_attrs.get(ERROR_ATTR, "")).startswith("interrupted"):
+        storage.get_heartbeat_stale_trial_callback()(study, trial)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _process_main(job: WorkerJob, index: int) -> None:
+    """Entry point of a spawned worker: exit 0 done, 130 interrupted, 1 failed (one line)."""
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        stats = run_worker(job, index, echo=lambda s: print(s, flush=True), in_process=False)
-    except BaseException as exc:  # report instead of dying silently; the parent decides
-        stats = WorkerStats(worker=index, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-    queue.put(stats)
+        run_worker(job, index, echo=lambda s: print(s, flush=True))
+    except KeyboardInterrupt:
+        sys.exit(130)
+    except Exception as exc:
+        print(f"mcq.study: worker {index} stopped: {type(exc).__name__}: {exc}".splitlines()[0], flush=True)
+        sys.exit(1)
 
 
-def run_workers(job: WorkerJob, n: int, echo=print, tick=None, on_start=None) -> list[WorkerStats]:
-    """Run ``n`` workers: in this process for one, else as spawned processes; wait for all.
+def run_workers(job: WorkerJob, n: int, echo=print, on_start=None) -> list[str]:
+    """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
 
-    ``on_start()`` runs once the worker processes are starting (so that this process's own
-    set-up, such as opening the MLflow parent run, overlaps their start-up), or before the
-    in-process worker. ``tick(pids)`` is called after each in-process trial, or about twice a
-    second while spawned workers run and once after they ended, with the workers' process ids.
+    ``on_start()`` runs once the worker processes are starting (or before the in-process
+    worker), so that this process's own set-up overlaps their start-up. SIGINT reaches the
+    workers from the terminal itself; SIGTERM sent to this command alone is passed on to them.
+    Either way this raises KeyboardInterrupt once every worker has ended.
     """
+    stop: list[int] = []
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     if n == 1:
-        if on_start is not None:
-            on_start()
-        after = (lambda: tick({os.getpid()})) if tick is not None else None
-        return [run_worker(job, 0, echo, after_trial=after)]
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            if on_start is not None:
+                on_start()
+            run_worker(job, 0, echo)
+            return []
+        finally:
+            signal.signal(signal.SIGTERM, old[signal.SIGTERM])
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    procs = [ctx.Process(target=_process_main, args=(job, i, queue), name=f"mcq-study-worker-{i}") for i in range(n)]
-    forwarded = {"stop": False}
+    procs = [ctx.Process(target=_process_main, args=(job, i), name=f"mcq-study-worker-{i}") for i in range(n)]
 
-    def forward(signum, frame):  # a signal sent to the command alone still stops its workers
-        forwarded["stop"] = True
-        for p in procs:
-            if p.is_alive() and p.pid:
-                try:
-                    os.kill(p.pid, signum)
-                except ProcessLookupError:
-                    pass
+    def on_signal(signum, frame):
+        stop.append(signum)
+        if signum == signal.SIGTERM:
+            for p in procs:
+                if p.pid and p.exitcode is None:
+                    os.kill(p.pid, signal.SIGTERM)
 
-    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in old:
+        signal.signal(s, on_signal)
     try:
         for p in procs:
             p.start()
-        pids = {p.pid for p in procs}
-        if on_start is not None:
-            try:
+        try:
+            if on_start is not None:
                 on_start()
-            except BaseException:
-                for p in procs:
-                    p.terminate()  # SIGTERM: each ends its current trial as FAIL, like Ctrl-C
-                for p in procs:
-                    p.join()
-                raise
-        results: dict[int, WorkerStats] = {}
-        while len(results) < n:
-            if tick is not None:
-                tick(pids)
-            try:
-                s = queue.get(timeout=0.5)
-                results[s.worker] = s
-            except Exception:  # queue.Empty: check for workers that died without a word
-                for i, p in enumerate(procs):
-                    if i not in results and not p.is_alive() and p.exitcode is not None:
-                        try:
-                            s = queue.get(timeout=1.0)
-                            results[s.worker] = s
-                        except Exception:
-                            results[i] = WorkerStats(worker=i, error=f"worker process exited with code {p.exitcode}")
+        except BaseException:
+            for p in procs:
+                p.terminate()  # SIGTERM: each ends its trial as interrupted
+                p.join()
+            raise
         for p in procs:
-            p.join()
-        if tick is not None:
-            tick(pids)
+            while p.exitcode is None:
+                p.join(0.5)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    out = [results[i] for i in range(n)]
-    if forwarded["stop"]:
-        for s in out:
-            s.interrupted = True
-    return out
+    if stop:
+        raise KeyboardInterrupt(signal.Signals(stop[0]).name)
+    problems = []
+    for i, p in enumerate(procs):
+        if p.exitcode == 130:
+            stop.append(signal.SIGINT)
+        elif p.exitcode:
+            how = f"was killed ({signal.Signals(-p.exitcode).name})" if p.exitcode < 0 else f"exited {p.exitcode}"
+            problems.append(f"worker {i} {how}")
+    if stop:
+        raise KeyboardInterrupt("a worker was interrupted")
+    return problems
