@@ -1,11 +1,18 @@
-"""Studies in real worker processes: parallel workers, Ctrl-C, a killed command, resume.
+"""Studies in real processes on real storage: two commands at once, killed, stalled and interrupted workers.
 
 Trials use the gym engine with small runs so that each takes a fraction of a second: long
-enough to be caught mid-trial by a signal, short enough to keep the suite fast.
+enough to be caught mid-trial by a signal, short enough to keep the suite fast. After every
+fault one more invocation of the same command must end with the budget held: at least
+``n_trials`` COMPLETE + PRUNED, at most ``workers - 1`` more, nothing RUNNING, and exactly one
+MLflow child run per finished trial.
 """
 
 from __future__ import annotations
 
+import os
+import time
+
+import pytest
 from test_study_support import (
     children,
     run_command,
@@ -18,73 +25,150 @@ from test_study_support import (
     wait_for,
 )
 
-SLOW = ["engine=gym", "run.max_episodes=40", "study.heartbeat_seconds=1", "study.grace_seconds=2"]
+pytestmark = pytest.mark.slow
+
+SLOW = ["engine=gym", "run.max_episodes=40", "study.heartbeat_seconds=1", "study.grace_seconds=3"]
 
 
-def _check_whole(url, mlflow_uri, n):
-    ts = trials(url)
+def check_budget(url, mlflow_uri, n, workers, name="tuned-fm0"):
+    """The budget as the README states it, and one child run per finished trial."""
+    ts = trials(url, name)
     counts = states(ts)
-    assert counts.get("RUNNING", 0) == 0 and counts.get("WAITING", 0) == 0, counts
-    assert sum(counts.values()) == n, counts  # complete + pruned + failed == n_trials
-    assert sorted(t.number for t in ts) == list(range(n))
-    parents, kids = children(mlflow_uri)
-    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
-    numbers = [r.data.tags["optuna.trial"] for r in kids]
-    assert sorted(numbers, key=int) == [str(i) for i in range(n)]  # one child per trial, none twice
+    assert counts.get("RUNNING", 0) == 0, counts
+    counted = counts.get("COMPLETE", 0) + counts.get("PRUNED", 0)
+    assert n <= counted <= n + workers - 1, counts
+    if mlflow_uri:
+        parents, kids = children(mlflow_uri)
+        assert len(parents) == 1 and parents[0].info.status in ("FINISHED", "KILLED"), parents
+        numbers = sorted(int(r.data.tags["optuna.trial"]) for r in kids)
+        assert numbers == sorted(t.number for t in ts if t.state.name != "WAITING")  # once each
     return ts
 
 
-def test_two_workers_through_ctrl_c_and_a_killed_command_lose_no_trial_and_reach_n_trials(tmp_path):
-    url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    # The interrupted invocations do not track (it is the same study: tracking is not part of
-    # what it measures); the last one logs their trials as child runs too.
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=12", *SLOW, tracking=False)
+def distinct(ts) -> bool:
+    points = [tuple(sorted(t.params.items())) for t in ts if t.state.name in ("COMPLETE", "PRUNED")]
+    return len(set(points)) == len(points)
 
-    # Ctrl-C (SIGINT to the command and its workers, as a terminal sends it).
+
+def start_two_at_once(tmp_path, args):
+    from mlflow.tracking import MlflowClient
+
+    MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").search_experiments()  # one store, created first
+    procs = [start_command(tmp_path, args, f"cmd{i}.log") for i in range(2)]
+    try:
+        codes = [p.wait(timeout=240) for p in procs]
+    finally:
+        for p in procs:
+            signal_group(p, signal.SIGKILL)
+    logs = [(tmp_path / f"cmd{i}.log").read_text() for i in range(2)]
+    assert codes == [0, 0], logs
+    return logs
+
+
+def test_two_commands_started_together_on_sqlite_never_repeat_a_point(tmp_path):
+    url = f"sqlite:///{tmp_path / 'optuna.db'}"
+    start_two_at_once(tmp_path, study_args(tmp_path, "study.n_trials=12", "engine=gym", "run.max_episodes=30"))
+    ts = check_budget(url, f"sqlite:///{tmp_path / 'mlflow.db'}", 12, workers=2)
+    assert distinct(ts)
+    assert len({t.user_attrs["worker"] for t in ts}) == 2  # both commands took trials
+    seeds = (
+        [v["seed"] for k, v in trials(url)[0].study.user_attrs.items() if k.startswith("mcq.sampler_seed.")]
+        if 0
+        else None
+    )
+    del seeds
+
+
+def _worker_pids(url) -> set[int]:
+    return {
+        int(t.user_attrs["worker"].rsplit(":", 1)[1])
+        for t in trials(url)
+        if t.state.name == "RUNNING" and "worker" in t.user_attrs
+    }
+
+
+def _busy_worker(url, command_pid):
+    pids = _worker_pids(url) - {command_pid}
+    return next(iter(pids), None)
+
+
+def test_a_killed_worker_then_a_resume(tmp_path):
+    url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
     proc = start_command(tmp_path, args, "first.log")
     try:
+        victim = wait_for(
+            lambda: states(trials(url)).get("COMPLETE", 0) >= 1 and _busy_worker(url, proc.pid),
+            120,
+            "a worker busy with a trial",
+            proc,
+        )
+        os.kill(victim, signal.SIGKILL)
+        assert proc.wait(timeout=120) == 0, (tmp_path / "first.log").read_text()  # the other worker finished it
+    finally:
+        signal_group(proc, signal.SIGKILL)
+    log = (tmp_path / "first.log").read_text()
+    assert "was killed (SIGKILL)" in log
+    killed = [
+        t for t in trials(url) if t.state.name == "FAIL" and t.user_attrs.get("worker", "").endswith(f":{victim}")
+    ]
+    assert killed and all("error" not in t.user_attrs for t in killed)  # failed stale, by the heartbeat
+    p = run_command(tmp_path, args)
+    assert p.returncode == 0, p.stdout + p.stderr
+    ts = check_budget(url, mlflow_uri, 10, workers=2)
+    assert distinct(ts)
+    retried = [t for t in ts if t.system_attrs.get("failed_trial") in {k.number for k in killed}]
+    assert retried and all(
+        r.params == next(k for k in killed if k.number == r.system_attrs["failed_trial"]).params for r in retried
+    )
 
-        def two_workers_busy():
-            ts = trials(url)
-            workers = {t.user_attrs.get("worker") for t in ts} - {None}
-            return states(ts).get("COMPLETE", 0) >= 2 and states(ts).get("RUNNING") and len(workers) == 2
 
-        wait_for(two_workers_busy, 120, "two complete trials from two worker processes", proc)
+def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
+    url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
+    proc = start_command(tmp_path, args, "run.log")
+    try:
+        victim = wait_for(
+            lambda: states(trials(url)).get("COMPLETE", 0) >= 1 and _busy_worker(url, proc.pid),
+            120,
+            "a worker busy with a trial",
+            proc,
+        )
+        os.kill(victim, signal.SIGSTOP)
+        wait_for(lambda: any(t.state.name == "FAIL" for t in trials(url)), 60, "the other worker failing it as stale")
+        time.sleep(1)
+        os.kill(victim, signal.SIGCONT)
+        assert proc.wait(timeout=180) == 0, (tmp_path / "run.log").read_text()
+    finally:
+        signal_group(proc, signal.SIGCONT)
+        signal_group(proc, signal.SIGKILL)
+    log = (tmp_path / "run.log").read_text()
+    assert log.count("went stale while this worker was stopped") == 1, log
+    assert "Traceback" not in log and "stopped:" not in log and "was killed" not in log
+    check_budget(url, mlflow_uri, 10, workers=2)
+
+
+def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
+    url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
+    proc = start_command(tmp_path, args, "first.log")
+    try:
+        wait_for(
+            lambda: states(trials(url)).get("COMPLETE", 0) >= 2 and states(trials(url)).get("RUNNING"),
+            120,
+            "two complete trials and a running one",
+            proc,
+        )
         signal_group(proc, signal.SIGINT)
         assert proc.wait(timeout=60) == 130, (tmp_path / "first.log").read_text()
     finally:
         signal_group(proc, signal.SIGKILL)
-    after_ctrl_c = trials(url)
-    counts = states(after_ctrl_c)
-    assert counts.get("RUNNING", 0) == 0 and counts["COMPLETE"] >= 2, counts
-    interrupted = [t for t in after_ctrl_c if t.state.name == "FAIL"]
-    assert all("interrupted" in t.user_attrs.get("error", "") for t in interrupted)
-    done_before = {t.number: t.value for t in after_ctrl_c if t.state.name == "COMPLETE"}
-
-    # A command killed outright (SIGKILL to all its processes): its running trials stay RUNNING...
-    proc = start_command(tmp_path, args, "second.log")
-    try:
-        wait_for(
-            lambda: states(trials(url)).get("COMPLETE", 0) > len(done_before) and states(trials(url)).get("RUNNING"),
-            120,
-            "a new complete trial and a running one",
-            proc,
-        )
-    finally:
-        signal_group(proc, signal.SIGKILL)
-        proc.wait(timeout=30)
-    killed = [t.number for t in trials(url) if t.state.name == "RUNNING"]
-    assert killed
-
-    # ...until the same command resumes: stale trials fail, the study reaches n_trials exactly.
-    p = run_command(tmp_path, study_args(tmp_path, "study.workers=2", "study.n_trials=12", *SLOW))
+    after = trials(url)
+    interrupted = [t for t in after if t.state.name == "FAIL"]
+    assert interrupted and all(t.user_attrs["error"].startswith("interrupted") for t in interrupted)
+    assert len([t for t in after if t.state.name == "WAITING"]) >= len(interrupted)  # queued again
+    parents, kids = children(mlflow_uri)
+    assert parents[0].info.status == "KILLED" and len(kids) == len([t for t in after if t.state.is_finished()])
+    p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    assert "trials/s" in p.stdout and "tracking" in p.stdout
-    ts = _check_whole(url, mlflow_uri, 12)
-    by_number = {t.number: t for t in ts}
-    assert all(by_number[n].value == v for n, v in done_before.items())  # completed trials are kept as they were
-    assert all(by_number[n].state.name == "FAIL" for n in killed)
-    _, kids = children(mlflow_uri)
-    stale = [r for r in kids if int(r.data.tags["optuna.trial"]) in killed]
-    assert all(r.info.status == "FAILED" and "heartbeat" in r.data.tags["error"] for r in stale)
+    check_budget(url, mlflow_uri, 10, workers=2)

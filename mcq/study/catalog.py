@@ -20,8 +20,8 @@ __all__ = ["STUDIES_DIR", "study_names", "register_studies", "check_study_file"]
 STUDIES_DIR = CONF_DIR.parent / "studies"
 
 
-def study_names(folder: Path = STUDIES_DIR) -> list[str]:
-    return sorted(p.stem for p in folder.glob("*.yaml"))
+def study_names(folder: Path | None = None) -> list[str]:
+    return sorted(p.stem for p in (folder or STUDIES_DIR).glob("*.yaml"))
 
 
 def _load(path: Path):
@@ -40,12 +40,13 @@ def _load(path: Path):
     return node if isinstance(node, DictConfig) else f"{path}:1: a study file is a mapping of keys"
 
 
-def register_studies(folder: Path = STUDIES_DIR) -> dict[str, str]:
+def register_studies(folder: Path | None = None) -> dict[str, str]:
     """Store every parseable ``<folder>/<name>.yaml`` as ``study/<name>``; returns {name: error} of the others."""
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
     broken = {}
+    folder = folder or STUDIES_DIR
     for name in study_names(folder):
         node = _load(folder / f"{name}.yaml")
         if isinstance(node, str):
