@@ -15,6 +15,7 @@ import time
 import pytest
 from test_study_support import (
     children,
+    load,
     run_command,
     signal,
     signal_group,
@@ -71,12 +72,8 @@ def test_two_commands_started_together_on_sqlite_never_repeat_a_point(tmp_path):
     ts = check_budget(url, f"sqlite:///{tmp_path / 'mlflow.db'}", 12, workers=2)
     assert distinct(ts)
     assert len({t.user_attrs["worker"] for t in ts}) == 2  # both commands took trials
-    seeds = (
-        [v["seed"] for k, v in trials(url)[0].study.user_attrs.items() if k.startswith("mcq.sampler_seed.")]
-        if 0
-        else None
-    )
-    del seeds
+    recorded = [v for k, v in load(url).user_attrs.items() if k.startswith("mcq.sampler_seed.")]
+    assert len({v["seed"] for v in recorded}) == len(recorded) == 2  # one seed per process, recorded
 
 
 def _worker_pids(url) -> set[int]:
