@@ -268,3 +268,33 @@ def test_the_wilcoxon_pruner_stops_a_clearly_bad_trial_before_its_last_seed(tmp_
     assert bad.params["run.max_episodes"] == 40 and bad.state.name == "PRUNED"
     done = len(bad.user_attrs["seeds"])
     assert done < 6 and sorted(bad.intermediate_values) == list(range(done))  # step = the seed
+
+
+def test_an_unwritable_sqlite_storage_is_one_line_exit_1(tmp_path, capsys):
+    (tmp_path / "a-file").write_text("not a folder")
+    args = study_args(tmp_path, tracking=False)
+    code = main([*args, f"study.storage=sqlite:///{tmp_path / 'a-file' / 'optuna.db'}"])
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code == 1 and len(lines) == 1, lines
+    assert lines[0].startswith("mcq.study: error: study.storage=sqlite:///") and "cannot be used" in lines[0]
+
+
+def test_a_broken_study_file_breaks_only_its_own_study(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    import mcq.study.catalog as catalog
+
+    folder = tmp_path / "studies"
+    folder.mkdir()
+    shutil.copy(catalog.STUDIES_DIR / "tuned.yaml", folder)
+    (folder / "broken.yaml").write_text("n_trials: 3\nspace: {agent: {alpha: [1, 2}\n")
+    monkeypatch.setattr(catalog, "STUDIES_DIR", folder)
+    assert main(["study=broken"]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert (
+        len(lines) == 1
+        and f"study=broken is not allowed; its file does not parse: {folder / 'broken.yaml'}:2" in lines[0]
+    )
+    assert main(["--help"]) == 0 and "tuned" in capsys.readouterr().out
+    run_cfg, raw, defn, options, settings = parse_config(compose_study(["study=tuned"]))
+    assert defn.definition == "tuned"

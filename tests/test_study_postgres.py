@@ -12,11 +12,12 @@ import os
 import shutil
 import socket
 import subprocess
-import sys
 import tempfile
+import time
 
 import pytest
-from test_study_support import children, env, states, study_args, trials
+from test_study_support import children, run_command, study_args
+from test_study_workers import check_budget, distinct, start_two_at_once
 
 
 def _pg_bin() -> str | None:
@@ -88,30 +89,34 @@ def postgres_url():
         shutil.rmtree(root, ignore_errors=True)
 
 
-def test_two_commands_share_one_postgresql_study(tmp_path, postgres_url):
-    # The grid study: the two commands must also split the grid, never run a point twice.
-    args = study_args(
-        tmp_path, "study=paper_grid", "engine=gym", "run.max_episodes=30", "study.n_trials=8", storage=postgres_url
-    )
-    cmd = [sys.executable, "-m", "mcq.study", *args]
-    from mlflow.tracking import MlflowClient
+@pytest.mark.slow
+def test_two_commands_started_together_share_one_postgresql_study(tmp_path, postgres_url):
+    # As two machines would: same command, same moment, one server. The URL without a driver
+    # name works too (mcq maps it to the installed psycopg2).
+    plain = postgres_url.replace("postgresql+psycopg2://", "postgresql://")
+    args = study_args(tmp_path, "engine=gym", "run.max_episodes=30", "study.n_trials=10", storage=plain)
+    logs = start_two_at_once(tmp_path, args)
+    ts = check_budget(postgres_url, f"sqlite:///{tmp_path / 'mlflow.db'}", 10, workers=2)
+    assert distinct(ts) and len({t.user_attrs["worker"] for t in ts}) == 2, logs
+    parents, _ = children(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    assert parents[0].data.tags["optuna.storage"].startswith("postgresql+psycopg2://mcq@127.0.0.1")
 
-    # One MLflow store for both, created first: two machines would share a tracking server,
-    # not race to create one SQLite file.
-    MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").search_experiments()
-    procs = [
-        subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env())
-        for _ in range(2)
-    ]
-    outs = [p.communicate(timeout=180)[0] for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], outs
-    ts = trials(postgres_url, "paper_grid-fm0")
-    assert states(ts) == {"COMPLETE": 8}
-    assert len({tuple(sorted(t.params.items())) for t in ts}) == 8
-    assert sorted(t.number for t in ts) == list(range(8))
-    assert len({t.user_attrs["worker"] for t in ts}) == 2  # both "machines" took trials
-    parents, kids = children(f"sqlite:///{tmp_path / 'mlflow.db'}")
-    assert len(parents) == 1 and parents[0].data.tags["optuna.storage"].startswith(
-        "postgresql+psycopg2://mcq@127.0.0.1"
-    )
-    assert sorted(int(r.data.tags["optuna.trial"]) for r in kids) == list(range(8))
+
+@pytest.mark.slow
+def test_a_grid_shared_by_two_commands_runs_every_point_once(tmp_path, postgres_url):
+    args = study_args(tmp_path, "study=paper_grid", "engine=gym", "run.max_episodes=20", storage=postgres_url)
+    start_two_at_once(tmp_path, args)
+    ts = check_budget(postgres_url, f"sqlite:///{tmp_path / 'mlflow.db'}", 24, workers=2, name="paper_grid-fm0")
+    points = [tuple(sorted(t.params.items())) for t in ts if t.params]
+    assert len(points) == len(set(points)) == 24  # enqueued once at creation: no point twice, none left out
+    assert all(t.state.name == "PRUNED" for t in ts if not t.params)  # a late ask runs nothing
+
+
+def test_a_server_that_is_down_is_one_line_within_15_s(tmp_path):
+    port = _free_port()  # nothing listens there
+    started = time.monotonic()
+    p = run_command(tmp_path, study_args(tmp_path, storage=f"postgresql://mcq@127.0.0.1:{port}/studies"))
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert p.returncode == 1 and len(lines) == 1, p.stderr
+    assert lines[0].startswith(f"mcq.study: error: study.storage=postgresql+psycopg2://mcq@127.0.0.1:{port}/studies")
+    assert "cannot be used" in lines[0] and time.monotonic() - started < 15

@@ -79,8 +79,8 @@ def evaluate(cfg: dict, defn: StudyDefinition, after_seed=None) -> tuple[float, 
 class TrialObjective:
     """The Optuna objective of a study; remembers the trial it runs (see :mod:`mcq.study.worker`)."""
 
-    def __init__(self, defn: StudyDefinition, run_cfg: dict, per_seed_steps: bool):
-        self.defn, self.run_cfg, self.per_seed_steps = defn, run_cfg, per_seed_steps
+    def __init__(self, defn: StudyDefinition, run_cfg: dict, storage, per_seed_steps: bool):
+        self.defn, self.run_cfg, self.storage, self.per_seed_steps = defn, run_cfg, storage, per_seed_steps
         self.trial_id: int | None = None
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
 
@@ -89,6 +89,11 @@ class TrialObjective:
 
         self.trial_id = trial._trial_id  # Optuna's own handle; the worker asks the storage about it
         defn = self.defn
+        if defn.is_grid and "fixed_params" not in self.storage.get_trial_system_attrs(trial._trial_id):
+            # Every grid point was queued when the study was created; a worker that asked after
+            # another took the last one gets a trial of its own, and runs nothing in it.
+            trial.study.stop()
+            raise optuna.TrialPruned("the grid is exhausted: every point was queued and taken")
         trial.set_user_attr("worker", self.worker)
         for inherited in (SEEDS_ATTR, ERROR_ATTR):  # a re-run trial starts with its original's attributes
             if trial.user_attrs.get(inherited) is not None:

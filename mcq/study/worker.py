@@ -112,7 +112,7 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     )
     worker = f"{socket.gethostname()}:{os.getpid()}"
     study.set_user_attr(f"mcq.sampler_seed.{worker}", {"seed": seed, "from": [defn.sampler.seed, *unique]})
-    objective = TrialObjective(defn, job.run_cfg, per_seed_steps=defn.pruner.is_a("WilcoxonPruner"))
+    objective = TrialObjective(defn, job.run_cfg, storage, per_seed_steps=defn.pruner.is_a("WilcoxonPruner"))
 
     most_errors = FAILURES_PER_TRIAL * defn.n_trials
 
@@ -121,8 +121,13 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
             echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
             study.stop()
 
+    def stop_at_end_of_grid(study, trial) -> None:
+        if defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+            study.stop()
+
     callbacks = [
         MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED)),
+        stop_at_end_of_grid,
         stop_on_own_errors,
         lambda study, trial: echo(_line(job.study_name, trial)),
     ]
