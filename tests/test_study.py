@@ -125,6 +125,7 @@ def test_bad_input_is_one_line_exit_2_before_anything_exists(tmp_path, monkeypat
     assert list(tmp_path.iterdir()) == []  # no storage, no MLflow store, nothing
 
 
+@pytest.mark.slow
 def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -205,6 +206,7 @@ def test_one_worker_is_deterministic(tmp_path):
     assert a == b and len({json.dumps(p, sort_keys=True) for _, _, p, _ in a}) == 4
 
 
+@pytest.mark.slow
 def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     # epsilon_min > epsilon is refused by the run config: a real error inside some trials.
     args = study_args(

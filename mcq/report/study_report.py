@@ -53,8 +53,9 @@ def _short(v: str) -> str:
         return v
 
 
-def study_figure(trials: list[tuple[int, np.ndarray]], paper: np.ndarray | None, name: str, top: int):
-    """Every trial's seeds (episodes to solve, log scale), unsolved at the top, the paper's median as a line."""
+def study_figure(trials: list[tuple[int, np.ndarray]], paper: float | None, name: str, top: int, statistic="mean"):
+    """Every trial's seeds (episodes to solve, log scale), unsolved at the top, and as a line the paper
+    parameters' objective: the study's own statistic over the same seeds (``paper``, from best.json)."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(11, 4.8), layout="constrained")
@@ -66,9 +67,10 @@ def study_figure(trials: list[tuple[int, np.ndarray]], paper: np.ndarray | None,
         plt.Line2D([], [], marker="o", ls="", color="tab:blue", label="a seed that solved"),
         plt.Line2D([], [], marker="x", ls="", color="tab:red", label=f"a seed not solved within {top}"),
     ]
-    if paper is not None and paper.size and np.isfinite(np.median(paper)):
-        ax.axhline(np.median(paper), color="black", ls="--", lw=1)
-        handles.append(plt.Line2D([], [], color="black", ls="--", label="paper parameters: median over the same seeds"))
+    if paper is not None:
+        ax.axhline(paper, color="black", ls="--", lw=1)
+        label = f"paper parameters: the objective ({statistic} over the same seeds)"
+        handles.append(plt.Line2D([], [], color="black", ls="--", label=label))
     ax.set_yscale("log")
     ax.set_xlabel("trial number")
     ax.set_ylabel("episodes to solve (10 wins in a row), log scale")
@@ -123,9 +125,19 @@ def build_study_report(store: RunStore, study: str, out: Path, tuned: dict | Non
     out.mkdir(parents=True, exist_ok=True)
     figs = [
         Figure(
-            _save(study_figure(trials, paper_e, study, top), out, "study_trials.png"),
+            _save(
+                study_figure(
+                    trials,
+                    best["paper"]["value"] if best.get("paper") else None,
+                    study,
+                    top,
+                    parent.data.params.get("study.objective.statistic", "mean"),
+                ),
+                out,
+                "study_trials.png",
+            ),
             "Trials of the study",
-            "Each trial's seeds; the dashed line is the paper's parameters' median on the same seeds.",
+            "Each trial's seeds; the dashed line is the paper parameters' objective on the same seeds.",
         )
     ]
     rep = Report(

@@ -218,7 +218,10 @@ class StudyTracking:
                 if isinstance(fig, Exception):
                     self.client.set_tag(self.parent_id, f"figure_skipped.{name}", str(fig)[:500])
                     continue
-                self.client.log_figure(self.parent_id, fig, f"figures/{name}.png")
+                # tight: Optuna sizes its slice plot for its colour bar and leaves wide empty margins
+                self.client.log_figure(
+                    self.parent_id, fig, f"figures/{name}.png", save_kwargs={"bbox_inches": "tight", "dpi": 110}
+                )
                 plt.close(fig)
 
 
@@ -236,6 +239,7 @@ def study_figures(study) -> dict:
     matplotlib.use("Agg")
     import numpy as np
     import optuna.visualization.matplotlib as ovm
+    from matplotlib.ticker import NullFormatter
 
     out = {}
     for name, fn in (
@@ -248,6 +252,9 @@ def study_figures(study) -> dict:
         except Exception as exc:  # e.g. importances need two complete trials
             out[name] = exc
             continue
-        fig = np.atleast_1d(ax).flat[0].figure
-        out[name] = fig
+        axes = np.atleast_1d(ax).flat
+        for a in axes:  # a log axis labels its minor ticks too, which overlap on a narrow panel
+            for axis in (a.xaxis, a.yaxis):
+                axis.set_minor_formatter(NullFormatter())
+        out[name] = np.atleast_1d(ax).flat[0].figure
     return out
