@@ -130,10 +130,6 @@ def _finished(study) -> int:
     return sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
 def run_study(
     run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudyOptions, settings: Settings, echo=_say
 ) -> int:
@@ -143,14 +139,14 @@ def run_study(
     from mcq.study.baseline import evaluate_baseline
     from mcq.study.storage import open_storage, resolve_url, shown_url
     from mcq.study.summary import summary_table
-    from mcq.study.worker import WorkerJob, counted, run_workers
+    from mcq.study.worker import WorkerJob, counted, raise_interrupt, run_workers
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     started = time.perf_counter()
     url = resolve_url(options.storage)
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or study_name(defn.definition, settings)
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM ends like Ctrl-C: the sync still runs
+    old_term = signal.signal(signal.SIGTERM, raise_interrupt)  # SIGTERM ends like Ctrl-C: the sync still runs
     tracker = None
     interrupted, problems, baseline = False, [], None
     try:

@@ -15,16 +15,14 @@ behaviour changes most; the Optuna parameter is then named ``1-<key>``.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from mcq.settings import ConfigError, settings_from_dict
+from mcq.study.typed import build, rule
 
-__all__ = ["Param", "SearchSpace", "parse_space", "KINDS"]
+__all__ = ["Param", "SearchSpace", "parse_space"]
 
-KINDS = ("float", "int", "categorical")
-SPEC_FIELDS = ("kind", "low", "high", "log", "step", "choices", "index")
 _NOT_TUNABLE = {
     "tracking": "tracking is not part of the agent",
     "run.seed": "a trial's seeds are study.seeds",
@@ -34,56 +32,37 @@ _NOT_TUNABLE = {
 
 @dataclass(frozen=True)
 class Param:
-    """One tuned config key."""
+    """One tuned config key, as its study file gives it."""
 
     key: str
     """Dotted config path, e.g. ``agent.alpha`` (``agent.q_init`` with ``index``)."""
-    kind: str
-    low: float | int | None = None
-    high: float | int | None = None
-    log: bool | str = False
-    """False, True, or 'complement' (log scale on ``1 - value``)."""
-    step: float | int | None = None
-    choices: tuple | None = None
-    index: int | None = None
+    kind: Literal["float", "int", "categorical"]
+    low: float | None = rule("a finite number", default=None)
+    high: float | None = rule("a finite number", default=None)
+    log: Literal[False, True, "complement"] = False
+    step: float | None = rule("a number > 0", lambda v: v > 0, default=None)
+    choices: tuple[Any, ...] | None = rule("a non-empty list of distinct values", default=None)
+    index: int | None = rule("an integer >= 0", lambda v: v >= 0, default=None)
     """Element of a list-valued key, e.g. 1 for q_init's upper value."""
 
     @property
     def name(self) -> str:
         """The Optuna parameter name: the config key, ``[i]`` for a list element, ``1-`` for a complement."""
-        base = self.key if self.index is None else f"{self.key}[{self.index}]"
-        return f"1-{base}" if self.log == "complement" else base
+        return f"1-{self.label}" if self.log == "complement" else self.label
 
     @property
     def label(self) -> str:
         """The config key the value lands in (what tables show)."""
         return self.key if self.index is None else f"{self.key}[{self.index}]"
 
-    def distribution(self):
-        import optuna.distributions as d
-
-        if self.kind == "categorical":
-            return d.CategoricalDistribution(list(self.choices))
-        low, high = self.bounds_sampled()
-        if self.kind == "int":
-            return d.IntDistribution(int(low), int(high), log=bool(self.log), step=int(self.step or 1))
-        return d.FloatDistribution(low, high, log=bool(self.log), step=self.step)
-
-    def bounds_sampled(self) -> tuple[float, float]:
-        """The range Optuna samples (the complement's range for ``log: complement``)."""
-        if self.log == "complement":
-            return 1.0 - float(self.high), 1.0 - float(self.low)
-        return self.low, self.high
-
     def suggest(self, trial) -> Any:
         """Ask ``trial`` for this parameter and return the value as the config takes it."""
         if self.kind == "categorical":
             return trial.suggest_categorical(self.name, list(self.choices))
-        low, high = self.bounds_sampled()
+        low, high = (1.0 - self.high, 1.0 - self.low) if self.log == "complement" else (self.low, self.high)
         if self.kind == "int":
             return trial.suggest_int(self.name, int(low), int(high), step=int(self.step or 1), log=bool(self.log))
-        value = trial.suggest_float(self.name, low, high, step=self.step, log=bool(self.log))
-        return 1.0 - value if self.log == "complement" else value
+        return self.config_value(trial.suggest_float(self.name, low, high, step=self.step, log=bool(self.log)))
 
     def config_value(self, optuna_value: Any) -> Any:
         """The config value of a stored Optuna parameter value."""
@@ -111,39 +90,32 @@ class SearchSpace:
     def apply(self, cfg: dict, values: dict[str, Any]) -> dict:
         """A copy of ``cfg`` with each labelled value set at its key."""
         out = copy.deepcopy(cfg)
-        by_label = {p.label: p for p in self.params}
-        for label, value in values.items():
-            p = by_label[label]
-            _set(out, p.key, value, p.index)
+        for p in self.params:
+            if p.label in values:
+                *parents, last = p.key.split(".")
+                node = out
+                for part in parents:
+                    node = node[part]
+                if p.index is None:
+                    node[last] = values[p.label]
+                else:
+                    node[last] = [values[p.label] if i == p.index else v for i, v in enumerate(node[last])]
         return out
 
     def current(self, cfg: dict) -> dict[str, Any]:
         """The values ``cfg`` has for the tuned keys (the paper's, for the baseline)."""
-        return {p.label: _get(cfg, p.key, p.index) for p in self.params}
+        return {p.label: (v if p.index is None else v[p.index]) for p in self.params for v in [_get(cfg, p.key)]}
 
     def grid(self) -> dict[str, list]:
         """The search space of Optuna's GridSampler (every parameter categorical)."""
         return {p.name: list(p.choices) for p in self.params}
 
 
-def _get(cfg: dict, key: str, index: int | None):
+def _get(cfg: dict, key: str):
     node: Any = cfg
     for part in key.split("."):
         node = node[part]
-    return node if index is None else node[index]
-
-
-def _set(cfg: dict, key: str, value: Any, index: int | None) -> None:
-    *parents, last = key.split(".")
-    node = cfg
-    for part in parents:
-        node = node[part]
-    if index is None:
-        node[last] = value
-    else:
-        seq = list(node[last])
-        seq[index] = value
-        node[last] = seq
+    return node
 
 
 def _leaves(space: dict, prefix: str = ""):
@@ -155,12 +127,11 @@ def _leaves(space: dict, prefix: str = ""):
         elif isinstance(v, dict) and v:
             yield from _leaves(v, key + ".")
         else:
-            raise ConfigError(
-                f"study.space.{key}", v, f"allowed: a parameter {{kind: {'|'.join(KINDS)}, ...}} or a section of them"
-            )
+            raise ConfigError(f"study.space.{key}", v, "allowed: a parameter {kind: float|int|categorical, ...}")
 
 
-def _check_key(key: str, spec: dict, cfg: dict) -> Any:
+def _current(key: str, spec: dict, cfg: dict) -> Any:
+    """The run config's value at ``key`` (refusing keys that are not tunable or do not exist)."""
     for bad, why in _NOT_TUNABLE.items():
         if key == bad or key.startswith(bad + "."):
             raise ConfigError(f"study.space.{key}", spec, f"not tunable: {why}")
@@ -168,105 +139,56 @@ def _check_key(key: str, spec: dict, cfg: dict) -> Any:
     parts = key.split(".")
     for i, part in enumerate(parts):
         if not isinstance(node, dict) or part not in node:
-            where = ".".join(parts[:i])
+            where = repr(".".join(parts[:i])) if i else "the top level"
             allowed = ", ".join(node) if isinstance(node, dict) else "none (not a section)"
-            raise ConfigError(
-                f"study.space.{key}",
-                spec,
-                f"unknown config key; allowed keys in {repr(where) if where else 'the top level'}: {allowed}",
-            )
+            raise ConfigError(f"study.space.{key}", spec, f"unknown config key; allowed keys in {where}: {allowed}")
         node = node[part]
     if isinstance(node, dict):
         raise ConfigError(f"study.space.{key}", spec, f"'{key}' is a section; tune one of its keys: {', '.join(node)}")
     return node
 
 
-def _num(key: str, field: str, value: Any, integer: bool) -> float | int:
-    ok = not isinstance(value, bool) and isinstance(value, int if integer else (int, float))
-    if not ok or (not integer and not math.isfinite(value)):
-        raise ConfigError(
-            f"study.space.{key}.{field}", value, "allowed: an integer" if integer else "allowed: a finite number"
-        )
-    return value
-
-
 def _param(key: str, spec: dict, cfg: dict) -> Param:
-    for f in spec:
-        if f not in SPEC_FIELDS:
-            raise ConfigError(f"study.space.{key}.{f}", spec[f], f"unknown field; allowed: {', '.join(SPEC_FIELDS)}")
-    current = _check_key(key, spec, cfg)
-    kind = spec["kind"]
-    if kind not in KINDS:
-        raise ConfigError(f"study.space.{key}.kind", kind, f"allowed: {', '.join(KINDS)}")
-    index = spec.get("index")
-    if index is not None:
-        if not isinstance(current, list):
-            raise ConfigError(
-                f"study.space.{key}.index", index, f"allowed only for a list-valued key ('{key}' is {current!r})"
-            )
-        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(current):
-            raise ConfigError(f"study.space.{key}.index", index, f"allowed: 0 ... {len(current) - 1}")
-    elif isinstance(current, list):
-        raise ConfigError(f"study.space.{key}", current, "a list-valued key; give index: i to tune one element")
-
-    if kind == "categorical":
-        for f in ("low", "high", "log", "step"):
-            if spec.get(f) not in (None, False):
-                raise ConfigError(
-                    f"study.space.{key}.{f}", spec[f], "not allowed with kind: categorical (give choices)"
-                )
-        choices = spec.get("choices")
-        if not isinstance(choices, list) or not choices:
-            raise ConfigError(f"study.space.{key}.choices", choices, "allowed: a non-empty list")
-        for c in choices:
-            if c is not None and not isinstance(c, (bool, int, float, str)):
-                raise ConfigError(
-                    f"study.space.{key}.choices", choices, "allowed: a list of numbers, strings, booleans"
-                )
-        if len(set(map(repr, choices))) != len(choices):
-            raise ConfigError(f"study.space.{key}.choices", choices, "allowed: each choice once")
-        p = Param(key, kind, choices=tuple(choices), index=index)
+    at = f"study.space.{key}"
+    current = _current(key, spec, cfg)
+    p = build(Param, {**spec, "key": key}, at)
+    if isinstance(current, list) != (p.index is not None):
+        raise ConfigError(at, current, "give index: i to tune one element of a list-valued key, and only then")
+    if p.index is not None and p.index >= len(current):
+        raise ConfigError(f"{at}.index", p.index, f"allowed: 0 ... {len(current) - 1}")
+    if p.kind == "categorical":
+        given = [f for f in ("low", "high", "step") if getattr(p, f) is not None] + (["log"] if p.log else [])
+        if given:
+            raise ConfigError(f"{at}.{given[0]}", spec[given[0]], "not allowed with kind: categorical (give choices)")
+        scalar = all(c is None or isinstance(c, (bool, int, float, str)) for c in p.choices or [None])
+        if not p.choices or not scalar or len(set(map(repr, p.choices))) != len(p.choices):
+            raise ConfigError(f"{at}.choices", p.choices, "allowed: a non-empty list of distinct numbers or strings")
+        ends = [("choices", c) for c in p.choices]
     else:
-        if spec.get("choices") is not None:
-            raise ConfigError(
-                f"study.space.{key}.choices", spec["choices"], f"not allowed with kind: {kind} (give low, high)"
+        if p.choices is not None or p.low is None or p.high is None:
+            raise ConfigError(at, spec, f"kind: {p.kind} needs low and high (and no choices)")
+        if p.kind == "int" and not all(isinstance(spec.get(f, 1), int) for f in ("low", "high", "step")):
+            raise ConfigError(at, spec, "allowed: integer low, high and step for kind: int")
+        if not p.low < p.high:
+            raise ConfigError(at, [spec["low"], spec["high"]], "allowed: low < high")
+        if p.log is True and p.low <= 0:
+            raise ConfigError(f"{at}.low", spec["low"], "allowed: low > 0 on a log scale")
+        if p.log == "complement" and (p.kind == "int" or p.high >= 1):
+            raise ConfigError(f"{at}.high", p.high, "allowed: a float range with high < 1 for log: complement")
+        if p.step is not None and p.log and not (p.kind == "int" and p.step == 1):
+            raise ConfigError(f"{at}.step", p.step, "not allowed with a log scale")
+        if p.kind == "int":
+            p = Param(
+                key, "int", int(p.low), int(p.high), p.log, None if p.step is None else int(p.step), None, p.index
             )
-        integer = kind == "int"
-        for f in ("low", "high"):
-            if f not in spec:
-                raise ConfigError(f"study.space.{key}.{f}", "missing", f"kind: {kind} needs low and high")
-        low = _num(key, "low", spec["low"], integer)
-        high = _num(key, "high", spec["high"], integer)
-        if not low < high:
-            raise ConfigError(f"study.space.{key}", [low, high], "allowed: low < high")
-        log = spec.get("log", False)
-        if log not in (False, True, "complement"):
-            raise ConfigError(f"study.space.{key}.log", log, "allowed: false, true, complement")
-        if log is True and low <= 0:
-            raise ConfigError(f"study.space.{key}.low", low, "allowed: low > 0 on a log scale")
-        if log == "complement" and (integer or high >= 1):
-            raise ConfigError(
-                f"study.space.{key}.high", high, "allowed: a float range with high < 1 for log: complement"
-            )
-        step = spec.get("step")
-        if step is not None:
-            step = _num(key, "step", step, integer)
-            if step <= 0:
-                raise ConfigError(f"study.space.{key}.step", step, "allowed: step > 0")
-            if log and not (integer and step == 1):
-                raise ConfigError(f"study.space.{key}.step", step, "not allowed with a log scale")
-        p = Param(key, kind, low=low, high=high, log=log, step=step, index=index)
-
+        ends = [("low", p.low), ("high", p.high)]
     # Every value the range can produce must be one the run accepts; the ends are enough
     # because every run-config constraint is an interval.
-    candidates = list(p.choices) if kind == "categorical" else [("low", p.low), ("high", p.high)]
-    for item in candidates:
-        field, value = item if kind != "categorical" else ("choices", item)
-        trial_cfg = SearchSpace((p,)).apply(cfg, {p.label: value})
+    for field, value in ends:
         try:
-            settings_from_dict(trial_cfg)
+            settings_from_dict(SearchSpace((p,)).apply(cfg, {p.label: value}))
         except ConfigError as exc:
-            raise ConfigError(f"study.space.{key}.{field}", value, f"{exc.key} {exc.allowed}") from None
+            raise ConfigError(f"{at}.{field}", value, f"{exc.key} {exc.allowed}") from None
     return p
 
 
@@ -275,8 +197,8 @@ def parse_space(space: Any, cfg: dict) -> SearchSpace:
     if not isinstance(space, dict) or not space:
         raise ConfigError("study.space", space, "allowed: a non-empty mapping of config keys to parameters")
     params = tuple(_param(key, spec, cfg) for key, spec in _leaves(space))
-    names = [p.label for p in params]
-    dup = next((n for n in names if names.count(n) > 1), None)
+    labels = [p.label for p in params]
+    dup = next((n for n in labels if labels.count(n) > 1), None)
     if dup:
         raise ConfigError("study.space", dup, "allowed: each config key tuned once")
     return SearchSpace(params)

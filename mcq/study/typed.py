@@ -27,6 +27,8 @@ def rule(allowed: str, ok=None, default: Any = MISSING):
 
 def typed_value(key: str, value: Any, hint, allowed: str | None = None) -> Any:
     """``value`` checked against the type ``hint`` (int, float, bool, str, Literal, tuple[str, ...], X | None)."""
+    if hint is Any:
+        return value
     args = typing.get_args(hint)
     origin = typing.get_origin(hint)
     say = allowed or _describe(hint)

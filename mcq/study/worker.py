@@ -35,7 +35,7 @@ import numpy as np
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted", "raise_interrupt"]
 
 FAILURES_PER_TRIAL = 10
 """A study gives up after this many trials per ``n_trials`` failed by their own error (a bad space)."""
@@ -159,13 +159,13 @@ def _requeue_interrupted(study, storage, trial_id: int | None) -> None:
         storage.get_heartbeat_stale_trial_callback()(study, trial)
 
 
-def _raise_interrupt(signum, frame):
+def raise_interrupt(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _process_main(job: WorkerJob, index: int) -> None:
     """Entry point of a spawned worker: exit 0 done, 130 interrupted, 1 failed (one line)."""
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.signal(signal.SIGTERM, raise_interrupt)
     try:
         run_worker(job, index, echo=lambda s: print(s, flush=True))
     except KeyboardInterrupt:
@@ -186,7 +186,7 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None) -> list[str]:
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     if n == 1:
-        signal.signal(signal.SIGTERM, _raise_interrupt)
+        signal.signal(signal.SIGTERM, raise_interrupt)
         try:
             if on_start is not None:
                 on_start()
