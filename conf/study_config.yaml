@@ -10,9 +10,9 @@ defaults:
 study:
   name: null              # Optuna study name; null: <definition>-<modality>, e.g. tuned-fm3
   storage: null           # SQLAlchemy URL; null: sqlite:///studies/storage/optuna.db (launch folder)
-  workers: 1              # worker processes on this machine, sharing the storage
-  heartbeat_seconds: 5    # a running trial's heartbeat interval
-  grace_seconds: 30       # a running trial silent this long is marked failed (its worker died)
+  workers: 1              # worker processes on this machine, each running Optuna's study.optimize
+  heartbeat_seconds: 5    # a running trial's heartbeat interval (Optuna's heartbeat_interval)
+  grace_seconds: 30       # a trial silent this long is failed and its parameters re-run (grace_period)
   evaluate_baseline: true # train the paper's fixed parameters on the same seeds for the final table
   compare: []             # e.g. [fm0,fm1,fm2,fm3,fm4]: compare those studies instead of optimising
 

@@ -110,9 +110,25 @@ def test_a_killed_worker_then_a_resume(tmp_path):
         t for t in trials(url) if t.state.name == "FAIL" and t.user_attrs.get("worker", "").endswith(f":{victim}")
     ]
     assert killed and all("error" not in t.user_attrs for t in killed)  # failed stale, by the heartbeat
+    # Then the whole command killed at once (SIGKILL to the group): its trials stay RUNNING...
+    done = states(trials(url)).get("COMPLETE", 0)
+    proc = start_command(tmp_path, [*args, "study.n_trials=14"], "second.log")
+    try:
+        wait_for(
+            lambda: states(trials(url)).get("COMPLETE", 0) > done and states(trials(url)).get("RUNNING"),
+            120,
+            "a new complete trial and a running one",
+            proc,
+        )
+    finally:
+        signal_group(proc, signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert states(trials(url)).get("RUNNING")
+    # ...until one more invocation of the same command fails them as stale and holds the budget.
+    args = [*args, "study.n_trials=14"]
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    ts = check_budget(url, mlflow_uri, 10, workers=2)
+    ts = check_budget(url, mlflow_uri, 14, workers=2)
     assert distinct(ts)
     retried = [t for t in ts if t.system_attrs.get("failed_trial") in {k.number for k in killed}]
     assert retried and all(
@@ -166,6 +182,21 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     assert len([t for t in after if t.state.name == "WAITING"]) >= len(interrupted)  # queued again
     parents, kids = children(mlflow_uri)
     assert parents[0].info.status == "KILLED" and len(kids) == len([t for t in after if t.state.is_finished()])
+    # Then SIGTERM to the command alone: it passes it on to its workers and ends the same way.
+    done = states(trials(url)).get("COMPLETE", 0)
+    proc = start_command(tmp_path, args, "second.log")
+    try:
+        wait_for(
+            lambda: states(trials(url)).get("COMPLETE", 0) > done and states(trials(url)).get("RUNNING"),
+            120,
+            "a new complete trial and a running one",
+            proc,
+        )
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 130, (tmp_path / "second.log").read_text()
+    finally:
+        signal_group(proc, signal.SIGKILL)
+    assert not states(trials(url)).get("RUNNING")
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
     check_budget(url, mlflow_uri, 10, workers=2)

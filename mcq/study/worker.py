@@ -121,8 +121,11 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
             echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
             study.stop()
 
+    def grid_done(study) -> bool:  # every point was queued at creation: nothing left to sample
+        return defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+
     def stop_at_end_of_grid(study, trial) -> None:
-        if defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        if grid_done(study):
             study.stop()
 
     callbacks = [
@@ -131,7 +134,7 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
         stop_on_own_errors,
         lambda study, trial: echo(_line(job.study_name, trial)),
     ]
-    while counted(study) < defn.n_trials and _own_errors(study) < most_errors:
+    while counted(study) < defn.n_trials and _own_errors(study) < most_errors and not grid_done(study):
         try:
             study.optimize(objective, catch=(Exception,), callbacks=callbacks)
             return
