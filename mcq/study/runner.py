@@ -171,7 +171,10 @@ def run_study(
 
             try:
                 if counted(study) < defn.n_trials:
-                    problems = run_workers(job, options.workers, echo, on_start=open_tracking)
+                    # the command fails stale trials too: a stopped worker's, once the others are done
+                    problems = run_workers(
+                        job, options.workers, echo, open_tracking, lambda: fail_stale(study, options.grace_seconds)
+                    )
                 else:
                     open_tracking()
                 for p in problems:

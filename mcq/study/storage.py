@@ -136,6 +136,14 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         @event.listens_for(storage.engine, "connect")
         def _no_fsync(dbapi_conn, _record):  # per connection; WAL itself was set on the file above
             dbapi_conn.execute("PRAGMA synchronous=NORMAL")
+            dbapi_conn.isolation_level = None  # transactions begin below, not in the driver
+
+        @event.listens_for(storage.engine, "begin")
+        def _serialized(conn):
+            # SQLite ignores Optuna's SELECT ... FOR UPDATE, so two processes failing one stale
+            # trial would both succeed and both queue it again (a point run twice). BEGIN
+            # IMMEDIATE takes the write lock first: a state change is checked and made at once.
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
 
         storage.engine.dispose()  # connections opened while creating the schema lack the pragma
     return storage

@@ -178,11 +178,12 @@ def _process_main(job: WorkerJob, index: int) -> None:
         sys.exit(1)
 
 
-def run_workers(job: WorkerJob, n: int, echo=print, on_start=None) -> list[str]:
+def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) -> list[str]:
     """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
 
     ``on_start()`` runs once the worker processes are starting (or before the in-process
-    worker), so that this process's own set-up overlaps their start-up. SIGINT reaches the
+    worker), so that this process's own set-up overlaps their start-up; ``tick()`` runs every
+    heartbeat while worker processes run. SIGINT reaches the
     workers from the terminal itself; SIGTERM sent to this command alone is passed on to them.
     Either way this raises KeyboardInterrupt once every worker has ended.
     """
@@ -224,7 +225,9 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None) -> list[str]:
             raise
         for p in procs:
             while p.exitcode is None:
-                p.join(0.5)
+                p.join(job.heartbeat_seconds)
+                if tick is not None and p.exitcode is None:
+                    tick()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
