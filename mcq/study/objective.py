@@ -94,11 +94,11 @@ class TrialObjective:
             # another took the last one gets a trial of its own, and runs nothing in it.
             trial.study.stop()
             raise optuna.TrialPruned("the grid is exhausted: every point was queued and taken")
-        trial.set_user_attr("worker", self.worker)
-        for inherited in (SEEDS_ATTR, ERROR_ATTR):  # a re-run trial starts with its original's attributes
-            if trial.user_attrs.get(inherited) is not None:
-                trial.set_user_attr(inherited, None)
         try:
+            trial.set_user_attr("worker", self.worker)
+            for inherited in (SEEDS_ATTR, ERROR_ATTR):  # a re-run trial starts with its original's attributes
+                if trial.user_attrs.get(inherited) is not None:
+                    trial.set_user_attr(inherited, None)
             cfg = defn.space.apply(self.run_cfg, defn.space.suggest(trial))
 
             def after_seed(results: list[SeedResult]) -> None:
