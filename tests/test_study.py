@@ -97,7 +97,7 @@ def test_paper_grid_is_a_full_grid_without_pruning():
         (["+study.pruner.bogus=1"], "MedianPruner refused them: "),
         (["study.objective.unsolved_penalty=nan"], "study.objective.unsolved_penalty=nan is not allowed; allowed: "),
         (["study.objective.unsolved_penalty=inf"], "study.objective.unsolved_penalty=inf is not allowed"),
-        (["study.objective.unsolved_penalty=-1"], "study.objective.unsolved_penalty=-1.0 is not allowed"),
+        (["study.objective.unsolved_penalty=-1"], "study.objective.unsolved_penalty=-1 is not allowed"),
         (["study.objective.statistic=mode"], "study.objective.statistic=mode is not allowed; allowed: mean, median"),
         (["study.grace_seconds=1.5"], "study.grace_seconds=1.5 is not allowed; allowed: an integer >= 2"),
         (["study.n_trials=0"], "study.n_trials=0 is not allowed"),
@@ -185,6 +185,7 @@ def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     assert "no study 'tuned-fm2'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_resumed_study_must_measure_the_same_thing(tmp_path, capsys):
     assert main(study_args(tmp_path, "study.n_trials=1", tracking=False)) == 0
     capsys.readouterr()
@@ -198,6 +199,7 @@ def _sequence(url):
     return [(t.number, t.state.name, t.params, t.value) for t in load(url).trials]
 
 
+@pytest.mark.slow
 def test_one_worker_is_deterministic(tmp_path):
     for sub in ("a", "b"):
         (tmp_path / sub).mkdir()
@@ -226,6 +228,7 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(tmp_path):
     assert all("agent.epsilon_min=" in t.user_attrs["error"] for t in failed)
 
 
+@pytest.mark.slow
 def test_the_pruner_stops_poor_trials_after_their_first_seeds(tmp_path):
     # A space whose values really differ in score: run.max_episodes sets the unsolved value.
     args = study_args(

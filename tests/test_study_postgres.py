@@ -112,6 +112,7 @@ def test_a_grid_shared_by_two_commands_runs_every_point_once(tmp_path, postgres_
     assert all(t.state.name == "PRUNED" for t in ts if not t.params)  # a late ask runs nothing
 
 
+@pytest.mark.slow
 def test_a_server_that_is_down_is_one_line_within_15_s(tmp_path):
     port = _free_port()  # nothing listens there
     started = time.monotonic()
