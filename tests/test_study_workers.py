@@ -84,6 +84,13 @@ def _worker_pids(url) -> set[int]:
     }
 
 
+def _training(url, pid) -> bool:
+    return any(
+        t.state.name == "RUNNING" and t.user_attrs.get("worker", "").endswith(f":{pid}") and t.user_attrs.get("seeds")
+        for t in trials(url)
+    )
+
+
 def _busy_worker(url, command_pid):
     pids = _worker_pids(url) - {command_pid}
     return next(iter(pids), None)
@@ -138,7 +145,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
 
 def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW, "run.max_episodes=150")
     proc = start_command(tmp_path, args, "run.log")
     try:
         victim = wait_for(
@@ -147,6 +154,10 @@ def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp
             "a worker busy with a trial",
             proc,
         )
+        # stop it mid-training (after its first seed), not while it writes: on SQLite a process
+        # stopped inside a write holds the one write lock, and the study waits for it
+        wait_for(lambda: _training(url, victim), 60, "the worker in its trial's second seed", proc)
+        time.sleep(0.4)  # past the writes that follow a seed, into the next seed's training
         os.kill(victim, signal.SIGSTOP)
         wait_for(lambda: any(t.state.name == "FAIL" for t in trials(url)), 60, "the other worker failing it as stale")
         time.sleep(1)

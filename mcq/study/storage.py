@@ -108,6 +108,25 @@ def _check_reachable(url: str) -> None:
         raise StorageDown(url, _first_line(exc)) from None
 
 
+def _retry_once():
+    """Optuna's ``RetryHeartbeatStaleTrialCallback``, skipping a trial another process queued again already.
+
+    SQLite ignores Optuna's ``SELECT ... FOR UPDATE``, so two processes checking for stale
+    trials at one moment may both fail the same one and both queue it: a point run twice.
+    (Serialising every SQLite transaction instead would let one stopped worker that holds
+    the lock stall the whole study.)
+    """
+    import optuna
+
+    class RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
+        def __call__(self, study, trial) -> None:
+            queued = study.get_trials(deepcopy=False)
+            if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
+                super().__call__(study, trial)
+
+    return RetryOnce()
+
+
 def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
     """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
     import optuna
@@ -121,7 +140,7 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
                 engine_kwargs=_engine_kwargs(url),
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
-                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(),
+                heartbeat_stale_trial_callback=_retry_once(),
             )
             break
         except SQLAlchemyError as exc:
@@ -136,14 +155,6 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         @event.listens_for(storage.engine, "connect")
         def _no_fsync(dbapi_conn, _record):  # per connection; WAL itself was set on the file above
             dbapi_conn.execute("PRAGMA synchronous=NORMAL")
-            dbapi_conn.isolation_level = None  # transactions begin below, not in the driver
-
-        @event.listens_for(storage.engine, "begin")
-        def _serialized(conn):
-            # SQLite ignores Optuna's SELECT ... FOR UPDATE, so two processes failing one stale
-            # trial would both succeed and both queue it again (a point run twice). BEGIN
-            # IMMEDIATE takes the write lock first: a state change is checked and made at once.
-            conn.exec_driver_sql("BEGIN IMMEDIATE")
 
         storage.engine.dispose()  # connections opened while creating the schema lack the pragma
     return storage

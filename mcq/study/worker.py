@@ -159,7 +159,7 @@ def _requeue_interrupted(study, storage, trial_id: int | None) -> None:
         return
     trial = storage.get_trial(trial_id)
     if trial.state.name == "FAIL" and str(trial.user_attrs.get(ERROR_ATTR, "")).startswith("interrupted"):
-        storage.get_heartbeat_stale_trial_callback()(study, trial)
+        storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as for a stale trial
 
 
 def raise_interrupt(signum, frame):
