@@ -6,6 +6,7 @@ defaults:
   - modality: fm0
   - discretizer: uniform
   - agent: q_learning
+  - eval: greedy
   - _self_
   - override hydra/help: mcq
 
