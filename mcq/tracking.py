@@ -242,7 +242,12 @@ class RunTracker:
             self.log_artifacts(d)
         self.timings["artifacts"] = time.perf_counter() - t0
 
-        if self.figures:
+        from mcq.memory import figures_fit
+
+        if self.figures and not figures_fit(s):
+            # The x-v projection of a grid this fine cannot be held; the run itself is whole.
+            self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
+        elif self.figures:
             t0 = time.perf_counter()
             import matplotlib.pyplot as plt
 

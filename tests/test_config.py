@@ -149,3 +149,18 @@ def test_the_report_help_and_a_quote_in_a_filter_value(tmp_path, monkeypatch, ca
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and err.startswith("mcq.report: error: ") and "Traceback" not in err
     assert not (tmp_path / "mlflow.db").exists()  # refused before the store is opened
+
+
+@pytest.mark.slow
+def test_a_run_whose_figures_cannot_be_drawn_finishes_and_says_so(mlflow_uri):
+    from mlflow.tracking import MlflowClient
+
+    from mcq.cli import tracked_run
+
+    cfg = {"discretizer": {"bins": 100000}, "run": {"max_episodes": 5}, "tracking": {"uri": mlflow_uri}}
+    result, _, run_id = tracked_run(cfg, show_progress=False, echo=lambda *_: None)
+    run = MlflowClient(mlflow_uri).get_run(run_id)
+    assert run.info.status == "FINISHED" and result.episodes == 5
+    assert "does not fit in memory" in run.data.tags["mcq.figures_skipped"]
+    logged = {a.path for a in MlflowClient(mlflow_uri).list_artifacts(run_id)}
+    assert "q_table.npz" in logged and "figures" not in logged
