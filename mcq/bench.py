@@ -11,6 +11,9 @@ Prints, as medians of repeated measurements:
   releases the GIL);
 - the peak resident memory of an FM3, 25-bin, 10,000-episode run (sparse table).
 
+``--tracking`` and ``--experiments`` time whole ``python -m mcq`` processes instead
+(:mod:`mcq.bench_tracking`).
+
 Wall-clock numbers depend on what else the machine runs: the load average is printed
 with them, and so is the CPU time of the measured thread (steps per CPU second).
 """
@@ -172,6 +175,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--quick", action="store_true", help="tiny workloads, one repeat, no cold compile: checks that it runs"
     )
+    parser.add_argument(
+        "--tracking",
+        action="store_true",
+        help="instead of the engines: whole python -m mcq processes, tracked and not, and their ratios",
+    )
+    parser.add_argument(
+        "--experiments", action="store_true", help="instead of the engines: the three paper experiments, timed"
+    )
     parser.add_argument("--probe", choices=("start", "rss"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.probe:
@@ -179,6 +190,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     repeats = 1 if args.quick else max(1, args.repeats)
+    if args.tracking or args.experiments:
+        from mcq.bench_tracking import experiments_section, tracking_section
+
+        print(f"mcq.bench: {os.cpu_count()} CPUs, load average {_load()}")
+        if args.tracking:
+            tracking_section(min(repeats, 3), args.quick)
+        if args.experiments:
+            experiments_section(args.quick)
+        return 0
     scale = 0.02 if args.quick else 1.0
     print(f"mcq.bench: {os.cpu_count()} CPUs, load average {_load()}; medians of {repeats} (gym: {min(repeats, 3)})")
 
