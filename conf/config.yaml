@@ -8,7 +8,14 @@ defaults:
   - agent: q_learning
   - _self_
   - override hydra/help: mcq
+  # No logging set-up per job (Hydra's default writes a log file into every job's folder,
+  # which mcq never logs to); Python's own last-resort handler still shows warnings.
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
+  # Hydra's basic sweeper, minus its second composition of every job: mcq checks them all first.
+  - override hydra/sweeper: checked
 
 hydra:
   job:
     chdir: false
+  output_subdir: null   # the resolved config is logged to MLflow (config.yaml); no .hydra/ folder per job

@@ -336,8 +336,9 @@ class TrackingSettings(_Section):
     figures: bool = True
     """Draw and log the run's figures (a sweep of hundreds of runs may skip them: the
     report redraws them from the artifacts, and they cost more than the training)."""
-    series_every: int = ranged(1, 1)
-    """Log every k-th episode of the per-episode series (the artifacts keep every episode)."""
+    series_every: int = ranged(10, 1)
+    """Log every k-th episode of the per-episode series (the artifacts keep every episode;
+    at every episode, MLflow's metric inserts cost more than the training)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

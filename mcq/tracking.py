@@ -24,9 +24,6 @@ from mcq.settings import Settings, TrackingSettings, flatten
 
 __all__ = ["RunTracker", "run_name", "run_tags", "artifact_root", "git_commit"]
 
-_BATCH = 1000  # MLflow's limit of metrics per log_batch call
-_PARAM_BATCH = 100
-
 
 def run_name(s: Settings) -> str:
     """Readable, deterministic run name: modality, key parameters, seed."""
@@ -96,9 +93,9 @@ class RunTracker:
         parent_run_id: str | None = None,
         figures: bool = True,
     ):
-        from mlflow.tracking import MlflowClient
+        from mcq.mlflow_client import mlflow_client
 
-        self.client = MlflowClient(tracking_uri=tracking.uri)
+        self.client = mlflow_client(tracking.uri)
         self.uri = tracking.uri
         self.figures = figures
         exp = experiment_id(self.client, tracking.experiment, tracking.uri)
@@ -109,9 +106,8 @@ class RunTracker:
         self.timings: dict[str, float] = {}
         from mlflow.entities import Param
 
-        items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
-        for i in range(0, len(items), _PARAM_BATCH):
-            self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
+        # One call: MlflowClient.log_batch splits a list into the store's batch limits itself.
+        self.client.log_batch(self.run_id, params=[Param(k, _param_value(v)) for k, v in flatten(params).items()])
 
     def __enter__(self) -> RunTracker:
         return self
@@ -137,8 +133,7 @@ class RunTracker:
         self._log([Metric(k, float(v), ts, step) for k, v in metrics.items()])
 
     def _log(self, metrics) -> None:
-        for i in range(0, len(metrics), _BATCH):
-            self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
+        self.client.log_batch(self.run_id, metrics=metrics)  # split into the store's limits by MLflow
 
     def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
         """Summary metrics, series, arrays and figures of a finished training run."""

@@ -28,6 +28,7 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
         "run.record_every=10",
         "run.snapshot_episodes=[20,40]",
         "+tracking.tags.experiment=smoke",
+        "tracking.series_every=1",
     )
     client = MlflowClient(mlflow_uri)
     run = client.get_run(run_id)

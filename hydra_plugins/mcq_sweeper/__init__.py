@@ -1,0 +1,1 @@
+"""mcq's Hydra sweeper plugin (Hydra finds plugins only in the ``hydra_plugins`` namespace)."""
