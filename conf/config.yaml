@@ -19,3 +19,6 @@ hydra:
   job:
     chdir: false
   output_subdir: null   # the resolved config is logged to MLflow (config.yaml); no .hydra/ folder per job
+  callbacks:
+    summary:   # a multirun's one closing summary (jobs, statuses, solved per configuration, UI command)
+      _target_: mcq.sweep_summary.SweepSummary

@@ -19,10 +19,11 @@ if TYPE_CHECKING:
 __all__ = ["main", "tracked_run", "validate", "CONF_DIR", "EXIT_BAD_INPUT"]
 
 
-def tracked_run(cfg, show_progress: bool = True, echo=print):
+def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = True):
     """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
-    Returns (result, summary, run_id).
+    Returns (result, summary, run_id). ``ui_hint=False`` leaves out the line with the MLflow UI
+    command (a multirun prints it once, in its closing summary).
     """
     from mcq.settings import Settings, settings_from_dict
     from mcq.training import train
@@ -37,7 +38,7 @@ def tracked_run(cfg, show_progress: bool = True, echo=print):
 
             summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
             summary["wall_seconds"] = time.perf_counter() - started
-            _report(result, summary, None, settings, echo)
+            _report(result, summary, None, settings, echo, ui_hint)
             return result, summary, None
         from mcq.tracking import RunTracker, run_name, run_tags
 
@@ -52,7 +53,7 @@ def tracked_run(cfg, show_progress: bool = True, echo=print):
             result = train(settings, progress)
             progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
-        _report(result, summary, tracker.run_id, settings, echo)
+        _report(result, summary, tracker.run_id, settings, echo, ui_hint)
         return result, summary, tracker.run_id
 
 
@@ -89,7 +90,7 @@ class _Progress:
         self.close()
 
 
-def _report(result, summary, run_id, settings, echo) -> None:
+def _report(result, summary, run_id, settings, echo, ui_hint=True) -> None:
     s = settings
     if summary.get("solved"):
         head = f"solved in {int(summary['episodes_to_solve'])} episodes"
@@ -102,7 +103,8 @@ def _report(result, summary, run_id, settings, echo) -> None:
     )
     if run_id:
         echo(f"mcq: MLflow run {run_id} in experiment '{s.tracking.experiment}' at {s.tracking.uri}")
-        echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
+        if ui_hint:
+            echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
 
 
 def validate(cfg) -> Settings:
@@ -115,8 +117,21 @@ def validate(cfg) -> Settings:
     return settings
 
 
-def _job(settings: Settings) -> None:
-    tracked_run(settings)
+def _job(settings: Settings) -> dict:
+    """One job; returns what :class:`mcq.sweep_summary.SweepSummary` sums up over a multirun."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    _, summary, run_id = tracked_run(settings, ui_hint=not multirun)
+    solved = bool(summary.get("solved"))
+    return {
+        "status": "FINISHED",
+        "solved": solved,
+        "episodes_to_solve": int(summary["episodes_to_solve"]) if solved else None,
+        "run_id": run_id,
+        "tracking_uri": settings.tracking.uri,
+    }
 
 
 APP = App(

@@ -1,0 +1,82 @@
+"""One closing summary of a multirun, on Hydra's own callback API.
+
+Each job's outcome is written by :meth:`SweepSummary.on_job_end`, which Hydra calls in the
+process that ran the job (this one, a joblib worker or a Slurm node), into the job's own
+output folder as ``mcq_job.json``; :meth:`SweepSummary.on_multirun_end`, called once in the
+launching process, reads them all from the sweep folder. So the summary is the same whichever
+launcher ran the jobs, and needs no MLflow store (untracked sweeps have one too).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+
+__all__ = ["SweepSummary", "JOB_FILE", "summarize"]
+
+JOB_FILE = "mcq_job.json"
+_SEED_KEY = "run.seed"
+
+
+class SweepSummary(Callback):
+    """Configured under ``hydra.callbacks`` in ``conf/config.yaml``."""
+
+    def __init__(self) -> None:
+        self.started = time.perf_counter()
+
+    def on_multirun_start(self, config, **kwargs: Any) -> None:
+        self.started = time.perf_counter()
+
+    def on_job_end(self, config, job_return, **kwargs: Any) -> None:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        hydra_cfg = HydraConfig.get()
+        if hydra_cfg.mode != RunMode.MULTIRUN:
+            return
+        value = job_return.return_value if job_return.status.name == "COMPLETED" else None
+        record = dict(value) if isinstance(value, dict) else {"status": "FAILED"}
+        record["overrides"] = list(hydra_cfg.overrides.task)
+        Path(hydra_cfg.runtime.output_dir, JOB_FILE).write_text(json.dumps(record))
+
+    def on_multirun_end(self, config, **kwargs: Any) -> None:
+        records = [json.loads(p.read_text()) for p in sorted(Path(config.hydra.sweep.dir).glob(f"*/{JOB_FILE}"))]
+        for line in summarize(records, time.perf_counter() - self.started):
+            print(line)
+
+
+def _key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def summarize(records: list[dict], wall_seconds: float) -> list[str]:
+    """The summary's lines: counts by status, then per configuration (the keys that vary
+    between jobs, the seed aside) its share solved and median episodes to solve of the solved."""
+    counts = defaultdict(int)
+    for r in records:
+        counts[r.get("status", "FAILED")] += 1
+    shown = ", ".join(f"{counts[s]} {s}" for s in ("FINISHED", "FAILED", "KILLED"))
+    lines = [f"mcq: sweep of {len(records)} jobs in {wall_seconds:.1f} s: {shown}"]
+    values: dict[str, set[str]] = defaultdict(set)
+    for r in records:
+        for o in r["overrides"]:
+            values[_key(o)].add(o)
+    varying = {k for k, v in values.items() if len(v) > 1 and k != _SEED_KEY}
+    groups: dict[str, list[dict]] = defaultdict(list)
+    for r in records:
+        groups[" ".join(o for o in r["overrides"] if _key(o) in varying) or "all jobs"].append(r)
+    for label, rs in groups.items():
+        done = [r for r in rs if r.get("status") == "FINISHED"]
+        solved = [r["episodes_to_solve"] for r in done if r.get("solved")]
+        median = f"median {statistics.median(solved):g} episodes to solve (of the solved)" if solved else "none solved"
+        lines.append(f"mcq:   {label}: {len(solved)}/{len(rs)} solved, {median}")
+    uris = {r["tracking_uri"] for r in records if r.get("run_id")}
+    for uri in sorted(uris):
+        lines.append(f"mcq: open the UI with: mlflow ui --backend-store-uri {uri}")
+    return lines
