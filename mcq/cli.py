@@ -19,11 +19,12 @@ if TYPE_CHECKING:
 __all__ = ["main", "tracked_run", "validate", "CONF_DIR", "EXIT_BAD_INPUT"]
 
 
-def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = True):
+def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = True, varying: str = ""):
     """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
     Returns (result, summary, run_id). ``ui_hint=False`` leaves out the line with the MLflow UI
-    command (a multirun prints it once, in its closing summary).
+    command (a multirun prints it once, in its closing summary); ``varying`` (the job's values
+    of the keys its sweep varies) is named in the summary line.
     """
     from mcq.settings import Settings, settings_from_dict
     from mcq.training import train
@@ -38,7 +39,7 @@ def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = Tru
 
             summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
             summary["wall_seconds"] = time.perf_counter() - started
-            _report(result, summary, None, settings, echo, ui_hint)
+            _report(result, summary, None, settings, echo, ui_hint, varying)
             return result, summary, None
         from mcq.tracking import RunTracker, run_name, run_tags
 
@@ -53,7 +54,7 @@ def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = Tru
             result = train(settings, progress)
             progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
-        _report(result, summary, tracker.run_id, settings, echo, ui_hint)
+        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying)
         return result, summary, tracker.run_id
 
 
@@ -90,14 +91,14 @@ class _Progress:
         self.close()
 
 
-def _report(result, summary, run_id, settings, echo, ui_hint=True) -> None:
+def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="") -> None:
     s = settings
     if summary.get("solved"):
         head = f"solved in {int(summary['episodes_to_solve'])} episodes"
     else:
         head = f"not solved in {result.episodes} episodes (best streak {int(summary['max_win_streak'])})"
     echo(
-        f"mcq: {s.modality.label} seed {s.run.seed}: {head}; reward min/mean/max "
+        f"mcq: {s.modality.label}{f' [{varying}]' if varying else ''} seed {s.run.seed}: {head}; reward min/mean/max "
         f"{summary['reward_min']:.0f}/{summary['reward_mean']:.1f}/{summary['reward_max']:.0f}; "
         f"{result.steps_total} steps in {result.train_seconds:.2f} s"
     )
@@ -122,8 +123,10 @@ def _job(settings: Settings) -> dict:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
+    from mcq.sweep_summary import swept_overrides
+
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
-    _, summary, run_id = tracked_run(settings, ui_hint=not multirun)
+    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides())
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",

@@ -18,7 +18,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
-__all__ = ["SweepSummary", "JOB_FILE", "summarize"]
+__all__ = ["SweepSummary", "JOB_FILE", "summarize", "swept_overrides"]
 
 JOB_FILE = "mcq_job.json"
 _SEED_KEY = "run.seed"
@@ -49,6 +49,40 @@ class SweepSummary(Callback):
         records = [json.loads(p.read_text()) for p in sorted(Path(config.hydra.sweep.dir).glob(f"*/{JOB_FILE}"))]
         for line in summarize(records, time.perf_counter() - self.started):
             print(line)
+
+
+_SWEPT: dict[str, frozenset[str]] = {}
+
+
+def _swept_keys(sweep_dir: str) -> frozenset[str]:
+    """Keys a sweep varies, from the ``multirun.yaml`` Hydra's sweeper saves before launching
+    (on every launcher's file system): the command line's sweep overrides and the overlays'
+    ``hydra.sweeper.params``. Read once per sweep and process."""
+    if sweep_dir not in _SWEPT:
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+        from omegaconf import OmegaConf
+
+        path = Path(sweep_dir, "multirun.yaml")
+        keys: set[str] = set()
+        if path.is_file():
+            hydra_cfg = OmegaConf.load(path).hydra
+            parsed = OverridesParser.create().parse_overrides(list(hydra_cfg.overrides.task))
+            keys = {o.get_key_element().lstrip("+~") for o in parsed if o.is_sweep_override()}
+            keys |= {str(k) for k in (hydra_cfg.sweeper.get("params") or {})}
+        _SWEPT[sweep_dir] = frozenset(keys)
+    return _SWEPT[sweep_dir]
+
+
+def swept_overrides() -> str:
+    """This job's values of the keys its sweep varies, the seed aside (``""`` outside a multirun)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return ""
+    hydra_cfg = HydraConfig.get()
+    keys = _swept_keys(hydra_cfg.sweep.dir) - {_SEED_KEY, "modality"}  # both already in the line
+    return " ".join(o for o in hydra_cfg.overrides.task if _key(o) in keys)
 
 
 def _key(override: str) -> str:

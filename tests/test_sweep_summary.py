@@ -38,3 +38,4 @@ def test_multirun_prints_one_summary_and_the_ui_command_once(tmp_path):
     assert p.stdout.count("open the UI with") == 1
     assert "mcq: sweep of 4 jobs in " in p.stdout and "4 FINISHED, 0 FAILED, 0 KILLED" in p.stdout
     assert "mcq:   discretizer.bins=10: " in p.stdout and "mcq:   discretizer.bins=20: " in p.stdout
+    assert "mcq: fm0 [discretizer.bins=20] seed 1: " in p.stdout  # the per-run line names what varies
