@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mcq.channels import channel_ids
+from mcq.compile_notice import compile_notice
 from mcq.kernel import run_episodes
 from mcq.q_table import QTable
 from mcq.result import RunResult, Trajectories
@@ -74,7 +75,10 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
         return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
 
     carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
-    call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+    with compile_notice(run_episodes):
+        call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+    if progress is not None:
+        progress(0)  # the bar starts with training, not after its first chunk
     snapshots = {}
     parts = []
     started = time.perf_counter()

@@ -1,0 +1,57 @@
+"""Say so while numba compiles the kernel, which is silent and takes 10-20 s on a machine's first run.
+
+numba compiles on the first call and caches the machine code on disk (``cache=True``); a
+later process loads it in well under a second. Whether a call will compile is not part of
+numba's public API, so the notice relies on two signs: no cache index on disk (the first run
+after an install, or after an edit dropped the cache: say it at once), or a first call that
+is still running after :data:`AFTER_SECONDS` (a cached kernel of another signature, e.g. the
+first sparse table: say it then).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from contextlib import contextmanager
+
+__all__ = ["AFTER_SECONDS", "MESSAGE", "compile_notice"]
+
+AFTER_SECONDS = 2.0
+"""A first call still running after this long is compiling (loading takes about 0.4 s)."""
+MESSAGE = (
+    "mcq: compiling the training kernel (the first run after an install or an edit: 10-20 s; "
+    "later runs load it from numba's cache)"
+)
+
+
+def _cached(dispatcher) -> bool:
+    try:
+        return os.path.exists(dispatcher._cache._cache_file._index_path)  # numba internals
+    except AttributeError:
+        return True  # not knowable: leave it to the timer
+
+
+@contextmanager
+def compile_notice(dispatcher, stream=None):
+    """Around the first call of ``dispatcher`` in a process: print :data:`MESSAGE` if it compiles."""
+    stream = stream or sys.stderr
+    if dispatcher.overloads:  # compiled or loaded in this process already
+        yield
+        return
+    said = threading.Event()
+
+    def say() -> None:
+        if not said.is_set():
+            said.set()
+            print(MESSAGE, file=stream, flush=True)
+
+    if not _cached(dispatcher):
+        say()
+    timer = threading.Timer(AFTER_SECONDS, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
