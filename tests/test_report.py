@@ -177,6 +177,13 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     assert all(c["verdict"] in ("holds", "does not hold", "inconclusive") for c in report["claims"])
     assert claims["exp3-fm0-fewest-b8"]["verdict"] == "inconclusive"  # 3 seeds < the rules' minimum of 5
     assert claims["exp3-fm4-cannot-b8"]["verdict"] == "inconclusive"  # runs stopped at 120 episodes, not 10,000
+    assert claims["exp3-trajectories-b8"]["verdict"] == "inconclusive"  # min_seeds holds for this claim too
+    # both criteria side by side: every claim again under the greedy one, and the survival table
+    assert {c["id"] for c in report["claims_greedy"]} == set(claims)
+    assert {(r["modality"], r["criterion"]) for r in report["criteria"]["survival"]} == {
+        (m, c) for m in ("fm0", "fm2", "fm4") for c in ("streak", "greedy")
+    }
+    assert "survival.png" in figures
     # the trajectory measure: the solved agents of fm0 and fm2, with the between-seed yardstick
     sims = [s for s in report["similarity"] if s["scope"] == "all modalities"]
     solved = {m: sum(np.isfinite(direct[k]["e"]).sum() for k in direct if k[0] == m) for m in ("fm0", "fm2", "fm4")}
@@ -187,6 +194,7 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     client = MlflowClient(store[1])
     ids = [e.experiment_id for e in client.search_experiments()]
     (run,) = client.search_runs(ids, "tags.report_of = 'exp3'")
+    assert client.get_experiment(run.info.experiment_id).name == "mcq-reports"  # apart from the training runs
     names = {a.path for a in client.list_artifacts(run.info.run_id, "report")}
     assert {"report/index.html", "report/report.json", "report/figures"} <= names
     assert run.data.tags["claim.exp3-fm0-fewest-b8"] == "inconclusive"
@@ -219,6 +227,12 @@ def test_a_study_report_lists_its_trials_beside_the_paper_parameters(store_with_
     report = json.loads((out / "report.json").read_text())
     _check_page(out, report)
     assert [r["configuration"] for r in report["table"]] == ["paper parameters", "trial 0", "trial 1"]
+    trials = [r for r in report["table"] if r["state"] == "COMPLETE"]
+    assert [r["objective"] for r in trials] == sorted(r["objective"] for r in trials)  # best first
+    assert (
+        report["counts"]
+        == "2 trials, each trained on the same 2 seeds, and the paper's parameters on those seeds (trials best first)"
+    )
     assert all(r["n"] == 2 for r in report["table"])
     assert report["comparisons"][0]["b"] == "paper parameters" and report["claims"] == []
     assert report_main(["study=tuned-fm9", f"tracking.uri={uri}", f"out={out}"]) == 2
