@@ -62,7 +62,9 @@ def write_q_table(result: RunResult, path: Path) -> None:
     for ep, t in sorted(result.snapshots.items()):
         arrays.update(_table_arrays(f"snapshot_{ep}", t))
     s = result.settings
-    np.savez_compressed(
+    # Uncompressed: Q-values (hashed initial values, then learned ones) are nearly random
+    # float64, so zlib saved 6% of an FM1, 25-bin run's 37 MB for 30 times the CPU (1.5 s a run).
+    np.savez(
         path,
         n_states=np.int64(result.q_table.n_states),
         bins=np.asarray(s.discretizer.bins, dtype=np.int64),

@@ -103,4 +103,5 @@ def test_two_sweeps_at_once_through_one_tracking_server(tmp_path, mlflow_server)
         assert episodes["reward"].shape == (30,) and np.all(episodes["reward"] <= 0)
         assert r.data.metrics["reward_mean"] == pytest.approx(episodes["reward"].mean())
         figures = {a.path for a in client.list_artifacts(r.info.run_id, "figures")}
-        assert len(figures) == (4 if int(r.data.params["run.seed"]) >= 2 else 0)
+        drawn = {f"figures/{n}" for n in ("q_table_evolution.png", "trajectories.png", "reward.png", "epsilon.png")}
+        assert drawn <= figures if int(r.data.params["run.seed"]) >= 2 else not figures
