@@ -46,7 +46,10 @@ class SweepSummary(Callback):
         Path(hydra_cfg.runtime.output_dir, JOB_FILE).write_text(json.dumps(record))
 
     def on_multirun_end(self, config, **kwargs: Any) -> None:
-        records = [json.loads(p.read_text()) for p in sorted(Path(config.hydra.sweep.dir).glob(f"*/{JOB_FILE}"))]
+        files = Path(config.hydra.sweep.dir).glob(f"*/{JOB_FILE}")
+        # In job order (the folders are the job numbers), so configurations come as the sweep ran them.
+        order = sorted(files, key=lambda p: int(p.parent.name) if p.parent.name.isdigit() else -1)
+        records = [json.loads(p.read_text()) for p in order]
         for line in summarize(records, time.perf_counter() - self.started):
             print(line)
 
