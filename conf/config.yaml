@@ -9,7 +9,15 @@ defaults:
   - eval: greedy
   - _self_
   - override hydra/help: mcq
+  # No logging set-up per job (Hydra's default writes a log file into every job's folder,
+  # which mcq never logs to); Python's own last-resort handler still shows warnings.
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
 
 hydra:
   job:
     chdir: false
+  output_subdir: null   # the resolved config is logged to MLflow (config.yaml); no .hydra/ folder per job
+  callbacks:
+    summary:   # a multirun's one closing summary (jobs, statuses, solved per configuration, UI command)
+      _target_: mcq.sweep_summary.SweepSummary

@@ -3,8 +3,8 @@
 Hydra composes a command line's config, and in a multirun its sweeper composes each job's
 once more just before launching it. mcq checks earlier and more: :func:`check_command_line`
 composes the config of a single run (or the base of a sweep) through Hydra's compose API,
-and :func:`check_jobs`, which :class:`mcq.sweeper.CheckedSweeper` calls with Hydra's own job
-list, validates every combination of every sweep as the job will see it. The job's overrides
+and :func:`check_jobs` validates every combination of every sweep, in the job list Hydra's
+basic sweeper builds (``BasicSweeper.split_arguments``), as the job will see it. The job's overrides
 are applied by Hydra's own override machinery; only one composition per distinct choice of
 config groups is made, since the rest of a job's overrides are values.
 """

@@ -3,7 +3,7 @@
 Each command is a Hydra app (its config in ``conf/``, its ``--help`` from Hydra's help
 template in ``conf/hydra/help/``), described by an :class:`App`. :func:`run` gives them the
 same behaviour at the edges: the command line is composed and checked before Hydra runs
-anything (a sweep's every job is checked by :class:`mcq.sweeper.CheckedSweeper`), bad input
+anything (every job of a sweep too, by :func:`mcq.config_check.check_jobs`), bad input
 is one line ``<prog>: error: <key>=<value> is not allowed; <what is allowed>`` with exit
 code 2, a tracking store that cannot be used is one line ``<prog>: error: tracking.uri=...``
 (:class:`mcq.store.StoreError`, exit code 2 or 1), and Ctrl-C or SIGTERM (:mod:`mcq.signals`)

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mcq.channels import channel_ids
+from mcq.compile_notice import compile_notice
 from mcq.evaluation import NEVER, EvalSchedule, start_positions
 from mcq.kernel import evaluate_greedy, run_episodes
 from mcq.q_table import QTable
@@ -94,11 +95,14 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
     def chunks(cancelled):
         nonlocal stop_streak
         carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
-        call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
+        with compile_notice(run_episodes):
+            call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
         if schedule.enabled:  # the same for the evaluation
             evaluate_greedy(
                 starts[:0], grid_args, table_args(), np.int64(max_steps), np.zeros(0, bool), np.zeros(0, int)
             )
+        if progress is not None:
+            progress(0)  # the bar starts with training, not after its first chunk
         started = time.perf_counter()
         pending = iter(stops)
         stop = next(pending)

@@ -32,9 +32,6 @@ from mcq.store import StoreError, artifact_root, faults, open_store, process_tag
 
 __all__ = ["RunTracker", "run_name", "run_tags", "artifact_root", "git_commit"]
 
-_BATCH = 1000  # MLflow's limit of metrics per log_batch call
-_PARAM_BATCH = 100
-
 
 def run_name(s: Settings) -> str:
     """Short, deterministic run name leading with what tells runs apart: seed, modality, then
@@ -144,9 +141,9 @@ class RunTracker:
                 with deferred():  # a run never exists without its params
                     self.run = self.client.create_run(exp, run_name=name, tags=tags)
                     self.run_id = self.run.info.run_id
+                    # One call: MlflowClient.log_batch splits a list into the store's limits itself.
                     items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
-                    for i in range(0, len(items), _PARAM_BATCH):
-                        self.client.log_batch(self.run_id, params=items[i : i + _PARAM_BATCH])
+                    self.client.log_batch(self.run_id, params=items)
             except BaseException as exc:
                 if self.run_id is not None:
                     self._end(type(exc), exc)
@@ -187,8 +184,7 @@ class RunTracker:
 
     def _log(self, metrics) -> None:
         with faults(self.uri, self.run_id):
-            for i in range(0, len(metrics), _BATCH):
-                self.client.log_batch(self.run_id, metrics=metrics[i : i + _BATCH])
+            self.client.log_batch(self.run_id, metrics=metrics)  # split into the store's limits by MLflow
 
     def set_tags(self, tags: dict[str, str]) -> None:
         from mlflow.entities import RunTag
