@@ -160,7 +160,7 @@ class RunTracker:
         """End the run with the status the block's outcome means, however the store fares."""
         with deferred():
             if exc_type is None:
-                with faults(self.uri):
+                with faults(self.uri, self.run_id):  # the line names the run left RUNNING
                     self.client.set_terminated(self.run_id, status="FINISHED")
                 return
             if issubclass(exc_type, KeyboardInterrupt):
