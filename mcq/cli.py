@@ -54,7 +54,7 @@ def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = Tru
             result = train(settings, progress)
             progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
-        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying)
+        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.run.info.experiment_id)
         return result, summary, tracker.run_id
 
 
@@ -91,7 +91,7 @@ class _Progress:
         self.close()
 
 
-def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="") -> None:
+def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="", experiment_id=None) -> None:
     s = settings
     if summary.get("solved"):
         head = f"solved in {int(summary['episodes_to_solve'])} episodes"
@@ -106,6 +106,10 @@ def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="") -
         echo(f"mcq: MLflow run {run_id} in experiment '{s.tracking.experiment}' at {s.tracking.uri}")
         if ui_hint:
             echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
+            if experiment_id is not None:  # MLflow 3 opens an experiment on its GenAI page; this is its runs table
+                from mcq.experiment_notes import runs_link
+
+                echo(f"mcq: then the runs: {runs_link(experiment_id)}")
 
 
 def validate(cfg) -> Settings:

@@ -29,6 +29,7 @@ def test_fm3_run_from_the_command_line(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "mcq: fm3 seed 0: not solved in 50 episodes" in p.stdout
     assert "mlflow ui --backend-store-uri sqlite:///mlflow.db" in p.stdout
+    assert "/#/experiments/1/runs?workflowType=machine_learning&viewStateShareKey=mcq" in p.stdout
     runs = _runs(f"sqlite:///{tmp_path / 'mlflow.db'}")  # the default store, in the launch folder
     assert len(runs) == 1
     r = runs[0]
