@@ -13,6 +13,9 @@ defaults:
   # which mcq never logs to); Python's own last-resort handler still shows warnings.
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
+  # Hydra's basic sweeper, composing a sweep's jobs from one composition per choice of config
+  # groups instead of twice per job (mcq/hydra_sweeper, installed as hydra_plugins.mcq_sweeper)
+  - override hydra/sweeper: cached
 
 hydra:
   job:

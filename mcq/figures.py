@@ -10,9 +10,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import colormaps  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.ticker import MaxNLocator, NullLocator  # noqa: E402
 
 from mcq.channels import UNITS  # noqa: E402
 from mcq.metrics import episodes_to_solve, robust_solve, window_stats  # noqa: E402
@@ -40,12 +43,26 @@ _GREEDY_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange", "white"])
 MAX_LINES = 12
 
 
+def _figure(width: float, height: float, left: float, right: float, bottom: float, top: float, **space) -> Figure:
+    """A figure with fixed margins, in inches, around its subplots (``wspace``/``hspace`` in ``space``).
+
+    Not pyplot's: a plain Agg-drawn Figure holds no global state. No layout engine: the
+    constrained one measured every text on every draw, about 70% of what these figures cost
+    a run; their texts are known, so their margins can be too.
+    """
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(
+        left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height, **space
+    )
+    return fig
+
+
 def axis_label(channel: str) -> str:
     """An axis named after its channel, in the channel's unit."""
     return f"{channel} ({UNITS[channel]})"
 
 
-def q_table_figure(result: RunResult) -> plt.Figure:
+def q_table_figure(result: RunResult) -> Figure:
     """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot.
 
     The greedy map marks cells no visited state falls in as "not visited": their values are
@@ -60,7 +77,7 @@ def q_table_figure(result: RunResult) -> plt.Figure:
     rows = len(tables)
     row_h, top_in, bottom_in = 2.9, 0.95, 0.6
     height = row_h * rows + top_in + bottom_in
-    fig = plt.figure(figsize=(15, height))
+    fig = Figure(figsize=(15, height))
     # columns: three Q panels, their shared colour bar, a gap for its label, the greedy map, its key
     gs = fig.add_gridspec(
         rows,
@@ -73,14 +90,19 @@ def q_table_figure(result: RunResult) -> plt.Figure:
         wspace=0.12,
         hspace=0.25,
     )
+    # Ticks only on the outer panels (left column, bottom row), few of them: every tick is a set
+    # of artists, and the inner panels' ones were half of what the figure cost. All panels
+    # show the same extent, so the outer ticks hold for every panel in line with them.
     axes = np.empty((rows, 4), dtype=object)
     for row in range(rows):
         for a, col in enumerate((0, 1, 2, 5)):
-            axes[row, a] = fig.add_subplot(gs[row, col], sharex=axes[0, 0], sharey=axes[0, 0])
+            ax = axes[row, a] = fig.add_subplot(gs[row, col])
             if row < rows - 1:
-                axes[row, a].tick_params(labelbottom=False)
+                ax.xaxis.set_major_locator(NullLocator())
             if a:
-                axes[row, a].tick_params(labelleft=False)
+                ax.yaxis.set_major_locator(NullLocator())
+            else:
+                ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
     method, p = "", None
     for row, (ep, table) in enumerate(tables):
         p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
@@ -92,7 +114,7 @@ def q_table_figure(result: RunResult) -> plt.Figure:
             im = axes[row, a].imshow(
                 vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis"
             )
-        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 3]))
+        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 3]), ticks=MaxNLocator(nbins=4))
         cb.set_label("Q-value", fontsize=8)
         cb.ax.tick_params(labelsize=7)
         greedy = np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2).astype(float)
@@ -127,7 +149,7 @@ def evenly(idx: np.ndarray, k: int) -> np.ndarray:
     return idx[np.unique(np.round(np.linspace(0, idx.size - 1, k)).astype(int))]
 
 
-def trajectory_figure(result: RunResult) -> plt.Figure:
+def trajectory_figure(result: RunResult) -> Figure:
     """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run.
 
     Each third draws at most :data:`MAX_LINES` of its recorded episodes, spread evenly over it
@@ -136,53 +158,59 @@ def trajectory_figure(result: RunResult) -> plt.Figure:
     t = result.trajectories
     k = t.episodes.size
     parts = [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
-    fig, axes = plt.subplots(
-        1, len(parts), figsize=(4.6 * len(parts), 4.3), squeeze=False, sharey=True, layout="constrained"
-    )
-    cmap = plt.get_cmap("viridis")
+    fig = _figure(4.6 * len(parts), 4.3, left=0.75, right=0.15, bottom=0.95, top=0.6, wspace=0.06)
+    axes = fig.subplots(1, len(parts), squeeze=False, sharey=True)
+    cmap = colormaps["viridis"]
     for j, idx in enumerate(parts):
         ax = axes[0, j]
         shown = evenly(idx, MAX_LINES)
         for n, i in enumerate(shown):
             x, v, _ = t.episode(i)
             ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
-            ax.plot(x[0], v[0], "o", color="black", ms=3, zorder=3)
-            ax.plot(x[-1], v[-1], "o", color="tab:red", ms=3, zorder=3)
+        if shown.size:  # the starts and the ends as one artist each
+            first, last = t.offsets[shown], t.offsets[shown + 1] - 1
+            ax.scatter(t.x[first], t.v[first], s=9, color="black", zorder=3, linewidths=0)
+            ax.scatter(t.x[last], t.v[last], s=9, color="tab:red", zorder=3, linewidths=0)
         ax.axvline(GOAL_POSITION, color="tab:red", lw=1, ls="--")
         ax.set_xlim(MIN_POSITION - 0.05, MAX_POSITION + 0.05)
         ax.set_ylim(-MAX_SPEED * 1.07, MAX_SPEED * 1.07)
         ax.set_xlabel(axis_label("x"))
         if j == 0:
             ax.set_ylabel(axis_label("v"))
+        else:
+            ax.tick_params(labelleft=False)
         if idx.size:
             ax.set_title(
                 f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",
                 fontsize=9,
             )
     handles = [
-        plt.Line2D([], [], marker="o", ls="", color="black", ms=4, label="start"),
-        plt.Line2D([], [], marker="o", ls="", color="tab:red", ms=4, label="end"),
-        plt.Line2D([], [], color="tab:red", ls="--", label=f"goal, x = {GOAL_POSITION:g}"),
-        plt.Line2D([], [], color=cmap(0.0), label="earlier episode"),
-        plt.Line2D([], [], color=cmap(0.85), label="later episode"),
+        Line2D([], [], marker="o", ls="", color="black", ms=4, label="start"),
+        Line2D([], [], marker="o", ls="", color="tab:red", ms=4, label="end"),
+        Line2D([], [], color="tab:red", ls="--", label=f"goal, x = {GOAL_POSITION:g}"),
+        Line2D([], [], color=cmap(0.0), label="earlier episode"),
+        Line2D([], [], color=cmap(0.85), label="later episode"),
     ]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncols=len(handles), fontsize=8, frameon=False)
     s = result.settings
     fig.suptitle(
         f"State trajectories, {s.modality.label}: recorded every {s.run.record_every}th episode and the last",
         fontsize=11,
+        y=1 - 0.08 / 4.3,
+        va="top",
     )
     return fig
 
 
-def reward_figure(result: RunResult) -> plt.Figure:
+def reward_figure(result: RunResult) -> Figure:
     """Reward per episode with the min/mean/max of each window, the last (partial) one kept.
 
     The legend sits outside the axes: rewards fill the whole height of the plot.
     """
     s = result.settings
     eps = np.arange(1, result.episodes + 1)
-    fig, ax = plt.subplots(figsize=(9, 4.8), layout="constrained")
+    fig = _figure(9, 4.8, left=0.8, right=0.15, bottom=0.95, top=0.35)
+    ax = fig.subplots()
     ax.plot(eps, result.rewards, lw=0.5, color="grey", alpha=0.6, label="episode reward")
     w = s.run.stats_every
     steps, lo, mean, hi = window_stats(result.rewards, w, partial=True)
@@ -207,11 +235,11 @@ def reward_figure(result: RunResult) -> plt.Figure:
     ax.set_ylabel("reward (sum over the episode)")
     status = f"solved at episode {solve}" if solve is not None else f"not solved in {result.episodes} episodes"
     ax.set_title(f"Reward per episode, {s.modality.label} ({status})", fontsize=11)
-    fig.legend(loc="outside lower center", ncols=4, fontsize=8, frameon=False)
+    fig.legend(loc="lower center", ncols=4, fontsize=8, frameon=False)
     return fig
 
 
-def epsilon_figure(result: RunResult) -> plt.Figure:
+def epsilon_figure(result: RunResult) -> Figure:
     """Epsilon per episode on log axes: a decay of 0.35 takes it below 1e-16 within 36 episodes.
 
     Values under :data:`_EPS_FLOOR` are drawn at the floor, and the episode it is reached is
@@ -221,7 +249,8 @@ def epsilon_figure(result: RunResult) -> plt.Figure:
     a = result.settings.agent
     e = result.epsilons
     eps = np.arange(1, e.size + 1)
-    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    fig = _figure(7, 4, left=0.95, right=0.15, bottom=0.55, top=0.35)
+    ax = fig.subplots()
     ax.plot(eps, np.maximum(e, _EPS_FLOOR), color="tab:purple", label="epsilon")
     below = np.flatnonzero(e < _EPS_FLOOR)
     if below.size:
@@ -249,10 +278,11 @@ def epsilon_figure(result: RunResult) -> plt.Figure:
 _EPS_FLOOR = 2.0**-53
 
 
-def eval_figure(result: RunResult) -> plt.Figure:
+def eval_figure(result: RunResult) -> Figure:
     """Greedy success and mean return over the training episodes, with the streak and robust solves."""
     s, e = result.settings, result.evaluation
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, layout="constrained")
+    fig = _figure(9, 6, left=0.85, right=0.15, bottom=1.05, top=0.35, hspace=0.06)
+    top, bottom = fig.subplots(2, 1, sharex=True)
     top.plot(e.episodes, e.success, "o-", ms=3, color="tab:blue", label="greedy success")
     top.axhline(s.eval.threshold, color="grey", ls=":", label=f"threshold {s.eval.threshold:g}")
     bottom.plot(e.episodes, e.return_mean, "o-", ms=3, color="tab:blue", label="greedy mean return")
@@ -269,7 +299,7 @@ def eval_figure(result: RunResult) -> plt.Figure:
     for ax in (top, bottom):
         for h, label in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(label, h)
-    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncols=3, fontsize=8, frameon=False)
     top.set_ylim(-0.03, 1.03)
     top.set_ylabel(f"share of {s.eval.starts} starts reaching the goal")
     bottom.set_ylabel("mean return over the starts")
@@ -282,7 +312,7 @@ def eval_figure(result: RunResult) -> plt.Figure:
     return fig
 
 
-def run_figures(result: RunResult) -> dict[str, plt.Figure]:
+def run_figures(result: RunResult) -> dict[str, Figure]:
     """All figures of a run, by file name."""
     figures = {
         "q_table_evolution.png": q_table_figure(result),

@@ -513,6 +513,21 @@ def register_configs() -> None:
     for name, (channels, bounds) in PRESETS_WITH_BOUNDS.items():
         cs.store(group="modality", name=name, node={"name": name, "channels": list(channels), "bounds": bounds})
     cs.store(group=SCHEMA_GROUP, name="study", node=_WithStudy, package="_global_")
+    _register_sweeper()
+
+
+def _register_sweeper() -> None:
+    """mcq's sweeper (``hydra/sweeper: cached`` in conf/config.yaml), through Hydra's public
+    ``Plugins.register``: importing it stores its config, but Hydra's plugin scan cannot see it
+    in an editable install (pkgutil cannot list setuptools' editable namespace path entry).
+    Imported after the scan, which executes Hydra's core plugin modules again and so replaces
+    the ``BasicSweeper`` class it derives from."""
+    from hydra.core.plugins import Plugins
+
+    plugins = Plugins.instance()
+    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
+
+    plugins.register(CachedSweeper)
 
 
 def settings_from_config(cfg) -> Settings:

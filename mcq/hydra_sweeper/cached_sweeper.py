@@ -1,0 +1,83 @@
+"""Hydra's basic sweeper, with each job's config composed from a cache.
+
+Hydra composes every job of a sweep from scratch, twice: when the sweeper checks a batch
+(``validate_batch_is_legal``) and when the launcher runs the job. A composition (the defaults
+tree, the YAML files, their merges) took about 0.2 CPU s, five times the training of a default
+run, and it was most of a sweep's per-job cost. The jobs of a sweep mostly differ in values
+(``run.seed=3``), not in config groups, and Hydra itself applies value overrides only after it
+has composed the defaults list (``ConfigLoaderImpl._apply_overrides_to_config``). So
+:class:`CachedSweepConfigLoader` composes once per distinct set of config-group and ``hydra.``
+overrides, through Hydra's own loader, and gives each job a copy with its value overrides
+applied by Hydra's own function, in their order: the config Hydra would have composed, with
+the same ``hydra.overrides.task`` and ``hydra.job.override_dirname``.
+
+Everything else is the basic sweeper's (``hydra.sweeper.params``, batches, the check), and
+the cache serves every launcher that composes in the launching process (basic, joblib,
+submitit). No ``from __future__ import annotations``: Hydra executes plugin modules outside
+``sys.modules``, where dataclasses cannot resolve string annotations.
+"""
+
+import copy
+from dataclasses import dataclass
+
+from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.config_store import ConfigStore
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+
+class CachedSweepConfigLoader(ConfigLoaderImpl):
+    """Hydra's config loader whose sweep configs share one composition per set of group overrides."""
+
+    def __init__(self, config_search_path) -> None:
+        super().__init__(config_search_path=config_search_path)
+        self._composed: dict[tuple[int, tuple[str, ...]], DictConfig] = {}
+        self._parser = OverridesParser.create()
+
+    def _is_value(self, override: Override) -> bool:
+        """Whether Hydra applies ``override`` after composing (its defaults-list rule:
+        a dict value, or a key that is no config group), ``hydra.`` keys aside."""
+        if override.is_hydra_override():
+            return False
+        return isinstance(override.value(), dict) or not self.repository.group_exists(override.key_or_group)
+
+    def load_sweep_config(self, master_config: DictConfig, sweep_overrides: list[str]) -> DictConfig:
+        parsed = self._parser.parse_overrides(list(sweep_overrides))
+        values = [o for o in parsed if self._is_value(o)]
+        structure = tuple(o.input_line for o in parsed if not self._is_value(o))
+        key = (id(master_config), structure)
+        if key not in self._composed:
+            self._composed[key] = super().load_sweep_config(master_config, list(structure))
+        cfg = copy.deepcopy(self._composed[key])
+        ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+        task = [o for o in parsed if not o.is_hydra_override()]
+        with open_dict(cfg.hydra):
+            cfg.hydra.overrides.task = [o.input_line for o in task]
+            dirname = cfg.hydra.job.config.override_dirname
+            cfg.hydra.job.override_dirname = get_overrides_dirname(
+                overrides=task, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep, exclude_keys=dirname.exclude_keys
+            )
+        OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
+        return cfg
+
+
+class CachedSweeper(BasicSweeper):
+    """:class:`BasicSweeper` whose batch check and launcher compose through :class:`CachedSweepConfigLoader`."""
+
+    def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
+        loader = CachedSweepConfigLoader(hydra_context.config_loader.get_search_path())
+        context = HydraContext(config_loader=loader, callbacks=hydra_context.callbacks)
+        super().setup(hydra_context=context, task_function=task_function, config=config)
+
+
+@dataclass
+class CachedSweeperConf:
+    _target_: str = "hydra_plugins.mcq_sweeper.cached_sweeper.CachedSweeper"
+    max_batch_size: int | None = None
+    params: dict[str, str] | None = None
+
+
+ConfigStore.instance().store(group="hydra/sweeper", name="cached", node=CachedSweeperConf, provider="mcq")
