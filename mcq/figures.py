@@ -15,7 +15,7 @@ from matplotlib import colormaps  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import MaxNLocator, NullLocator  # noqa: E402
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator  # noqa: E402
 
 from mcq.channels import UNITS  # noqa: E402
 from mcq.metrics import episodes_to_solve, robust_solve, window_stats  # noqa: E402
@@ -129,7 +129,7 @@ def q_table_figure(result: RunResult) -> Figure:
         if p.axes[1] == "-":
             axes[row, 0].set_yticks([])
     for a, title in enumerate([f"Q(s, {name})" for name in ACTIONS] + ["greedy action"]):
-        axes[0, a].set_title(title, fontsize=10)
+        axes[0, a].set_title(title, fontsize=10, y=1.0)
         axes[-1, a].set_xlabel(axis_label(p.axes[0]), fontsize=9)
     for ax in axes.flat:
         ax.tick_params(labelsize=8)
@@ -158,7 +158,7 @@ def trajectory_figure(result: RunResult) -> Figure:
     t = result.trajectories
     k = t.episodes.size
     parts = [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
-    fig = _figure(4.6 * len(parts), 4.3, left=0.75, right=0.15, bottom=0.95, top=0.6, wspace=0.06)
+    fig = _figure(4.6 * len(parts), 4.3, left=0.75, right=0.15, bottom=0.85, top=0.6, wspace=0.06)
     axes = fig.subplots(1, len(parts), squeeze=False, sharey=True)
     cmap = colormaps["viridis"]
     for j, idx in enumerate(parts):
@@ -183,6 +183,7 @@ def trajectory_figure(result: RunResult) -> Figure:
             ax.set_title(
                 f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",
                 fontsize=9,
+                y=1.0,
             )
     handles = [
         Line2D([], [], marker="o", ls="", color="black", ms=4, label="start"),
@@ -234,7 +235,7 @@ def reward_figure(result: RunResult) -> Figure:
     ax.set_xlabel("episode")
     ax.set_ylabel("reward (sum over the episode)")
     status = f"solved at episode {solve}" if solve is not None else f"not solved in {result.episodes} episodes"
-    ax.set_title(f"Reward per episode, {s.modality.label} ({status})", fontsize=11)
+    ax.set_title(f"Reward per episode, {s.modality.label} ({status})", fontsize=11, y=1.0)
     fig.legend(loc="lower center", ncols=4, fontsize=8, frameon=False)
     return fig
 
@@ -256,7 +257,8 @@ def epsilon_figure(result: RunResult) -> Figure:
     if below.size:
         ax.axvline(below[0] + 1, color="grey", ls=":", lw=1)
         ax.annotate(
-            f"from episode {below[0] + 1}: below 2$^{{-53}}$ \u2248 1.1e-16,\nno more random actions in practice",
+            f"from episode {below[0] + 1}: below 2\u207b\u2075\u00b3 \u2248 1.1e-16,\n"
+            "no more random actions in practice",
             (below[0] + 1, _EPS_FLOOR),
             xytext=(8, 12),
             textcoords="offset points",
@@ -267,11 +269,25 @@ def epsilon_figure(result: RunResult) -> Figure:
         ax.legend(fontsize=8, loc="upper right")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    # Powers of ten in Unicode superscripts, not mathtext, which parsed every label on every
+    # draw (about half of this figure's cost); no minor ticks across sixteen decades.
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FuncFormatter(_power_of_ten))
+    ax.yaxis.set_minor_locator(NullLocator())
     ax.set_ylim(bottom=_EPS_FLOOR / 3 if below.size else None, top=1.5)
     ax.set_xlabel("episode (log scale)")
     ax.set_ylabel("epsilon (probability of a random action), log scale")
-    ax.set_title(f"Epsilon per episode (start {a.epsilon:g}, decay {a.epsilon_decay:g} per episode)", fontsize=11)
+    title = f"Epsilon per episode (start {a.epsilon:g}, decay {a.epsilon_decay:g} per episode)"
+    ax.set_title(title, fontsize=11, y=1.0)
     return fig
+
+
+_SUPERSCRIPTS = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _power_of_ten(value: float, _pos=None) -> str:
+    """``10⁻¹⁶`` for a major tick of a log axis."""
+    return "10" + str(round(np.log10(value))).translate(_SUPERSCRIPTS)
 
 
 #: Epsilon below which no random action occurs: a float64 draw in [0, 1) is a multiple of 2**-53.
@@ -308,6 +324,7 @@ def eval_figure(result: RunResult) -> Figure:
         f"Greedy evaluation, {s.modality.label}: every {s.eval.every} episodes from {s.eval.starts} fixed starts "
         f"(robust: {s.eval.consecutive} in a row >= {s.eval.threshold:g})",
         fontsize=10,
+        y=1.0,
     )
     return fig
 

@@ -245,14 +245,12 @@ class RunTracker:
             self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
         elif self.figures:
             t0 = time.perf_counter()
-            import matplotlib.pyplot as plt
-
             from mcq.figures import run_figures
 
-            for fname, fig in run_figures(result).items():
-                with faults(self.uri, self.run_id):
-                    self.client.log_figure(self.run_id, fig, f"figures/{fname}")
-                plt.close(fig)
+            with tempfile.TemporaryDirectory() as tmp:  # drawn into one folder, logged in one call
+                for fname, fig in run_figures(result).items():
+                    fig.savefig(Path(tmp, fname))
+                self.log_artifacts(tmp, "figures")
             self.timings["figures"] = time.perf_counter() - t0
         return summary
 
