@@ -19,12 +19,15 @@ if TYPE_CHECKING:
 __all__ = ["main", "tracked_run", "validate", "CONF_DIR", "EXIT_BAD_INPUT"]
 
 
-def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = True, varying: str = ""):
+def tracked_run(
+    cfg, show_progress: bool = True, echo=print, ui_hint: bool = True, varying: str = "", ids: dict | None = None
+):
     """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
-    Returns (result, summary, run_id). ``ui_hint=False`` leaves out the line with the MLflow UI
-    command (a multirun prints it once, in its closing summary); ``varying`` (the job's values
-    of the keys its sweep varies) is named in the summary line.
+    Returns (result, summary, run_id). ``ui_hint=False`` leaves out the lines with the MLflow UI
+    command and the runs link (a multirun prints them once, in its closing summary); ``varying``
+    (the job's values of the keys its sweep varies) is named in the summary line; ``ids``, when
+    given, receives the run's ``experiment_id`` (for that closing summary's link).
     """
     from mcq.settings import Settings, settings_from_dict
     from mcq.training import train
@@ -54,6 +57,8 @@ def tracked_run(cfg, show_progress: bool = True, echo=print, ui_hint: bool = Tru
             result = train(settings, progress)
             progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
+        if ids is not None:
+            ids["experiment_id"] = tracker.run.info.experiment_id
         _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.run.info.experiment_id)
         return result, summary, tracker.run_id
 
@@ -130,7 +135,8 @@ def _job(settings: Settings) -> dict:
     from mcq.sweep_summary import swept_overrides
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
-    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides())
+    ids: dict = {}
+    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",
@@ -138,6 +144,7 @@ def _job(settings: Settings) -> dict:
         "episodes_to_solve": int(summary["episodes_to_solve"]) if solved else None,
         "run_id": run_id,
         "tracking_uri": settings.tracking.uri,
+        "experiment_id": ids.get("experiment_id"),
     }
 
 

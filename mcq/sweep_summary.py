@@ -94,7 +94,8 @@ def _key(override: str) -> str:
 
 def summarize(records: list[dict], wall_seconds: float) -> list[str]:
     """The summary's lines: counts by status, then per configuration (the keys that vary
-    between jobs, the seed aside) its share solved and median episodes to solve of the solved."""
+    between jobs, the seed aside) its share solved and median episodes to solve of the solved;
+    then the MLflow UI command and the runs table's link, once per store and experiment."""
     counts = defaultdict(int)
     for r in records:
         counts[r.get("status", "FAILED")] += 1
@@ -113,7 +114,13 @@ def summarize(records: list[dict], wall_seconds: float) -> list[str]:
         solved = [r["episodes_to_solve"] for r in done if r.get("solved")]
         median = f"median {statistics.median(solved):g} episodes to solve (of the solved)" if solved else "none solved"
         lines.append(f"mcq:   {label}: {len(solved)}/{len(rs)} solved, {median}")
-    uris = {r["tracking_uri"] for r in records if r.get("run_id")}
-    for uri in sorted(uris):
+    from mcq.experiment_notes import runs_link
+
+    stores: dict[str, set[str]] = defaultdict(set)  # tracking URI -> the experiments its runs went to
+    for r in records:
+        if r.get("run_id"):
+            stores[r["tracking_uri"]].update([r["experiment_id"]] if r.get("experiment_id") else [])
+    for uri in sorted(stores):
         lines.append(f"mcq: open the UI with: mlflow ui --backend-store-uri {uri}")
+        lines += [f"mcq: then the runs: {runs_link(e)}" for e in sorted(stores[uri])]
     return lines
