@@ -33,12 +33,16 @@ __all__ = [
     "axis_label",
     "evenly",
     "MAX_LINES",
+    "PNG_OPTIONS",
 ]
 
 ACTIONS = ("left", "none", "right")
 _NOT_VISITED = "not visited"
 # the greedy map's categories: the three actions, then cells no visited state falls in
 _GREEDY_CMAP = ListedColormap(["tab:blue", "lightgrey", "tab:orange", "white"])
+#: Pillow's options for a run's PNGs: zlib level 1 instead of 6 took 10-25% off each figure's
+#: save for files 3-20% larger.
+PNG_OPTIONS = {"compress_level": 1}
 #: Trajectories drawn per panel at most: more lines than this cannot be told apart.
 MAX_LINES = 12
 

@@ -245,11 +245,11 @@ class RunTracker:
             self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
         elif self.figures:
             t0 = time.perf_counter()
-            from mcq.figures import run_figures
+            from mcq.figures import PNG_OPTIONS, run_figures
 
             with tempfile.TemporaryDirectory() as tmp:  # drawn into one folder, logged in one call
                 for fname, fig in run_figures(result).items():
-                    fig.savefig(Path(tmp, fname))
+                    fig.savefig(Path(tmp, fname), pil_kwargs=PNG_OPTIONS)
                 self.log_artifacts(tmp, "figures")
             self.timings["figures"] = time.perf_counter() - t0
         return summary
