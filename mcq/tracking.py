@@ -89,9 +89,22 @@ def run_tags(s: Settings, engine: str) -> dict[str, str]:
     return tags
 
 
+_EXPERIMENTS: dict[tuple[str, str], str] = {}
+
+
 def experiment_id(client, name: str, uri: str) -> str:
     """Id of experiment ``name``, created with its kind and description (``mcq.experiment_notes``),
-    which an existing experiment gets too where it lacks them (a note edited in the UI is kept)."""
+    which an existing experiment gets too where it lacks them (a note edited in the UI is kept).
+
+    Asked once per store and process: a sweep's jobs all log to one experiment, and an
+    experiment's id never changes (MLflow keeps a deleted one's id and refuses its name).
+    """
+    if (uri, name) not in _EXPERIMENTS:
+        _EXPERIMENTS[uri, name] = _experiment_id(client, name, uri)
+    return _EXPERIMENTS[uri, name]
+
+
+def _experiment_id(client, name: str, uri: str) -> str:
     from mlflow.exceptions import MlflowException
 
     from mcq.experiment_notes import experiment_tags

@@ -33,7 +33,8 @@ tracking:
   tags:
     experiment: exp1
   figures: false     # hundreds of runs: the report redraws the figures from the artifacts
-  series_every: 10   # thin MLflow's per-episode series; episodes.npz keeps every episode
+  series_every: 100  # episode_reward and epsilon at every 100th episode, with the windows (stats_every): MLflow's
+                     # metric inserts were most of a 10,000-episode run's logging; episodes.npz keeps every episode
 
 hydra:
   sweeper:
