@@ -216,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--experiments", action="store_true", help="instead of the engines: the three paper experiments, timed"
     )
+    parser.add_argument(
+        "--config-check", action="store_true", help="instead of the engines: how long a sweep's up-front check takes"
+    )
     parser.add_argument("--probe", choices=("start", "rss"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.probe:
@@ -223,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     repeats = 1 if args.quick else max(1, args.repeats)
+    if args.config_check:
+        from mcq.bench_config_check import config_check_section
+
+        print(f"mcq.bench: {os.cpu_count()} CPUs, load average {_load()}")
+        config_check_section(repeats, args.quick)
+        return 0
     if args.tracking or args.experiments:
         from mcq.bench_tracking import experiments_section, tracking_section
 

@@ -20,3 +20,10 @@ def test_quick_benchmark_prints_every_section(capsys):
         "peak RSS",
     ):
         assert text in out
+
+
+def test_config_check_benchmark_prints_the_sweep_it_checked(capsys):
+    assert main(["--config-check", "--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "exp3: 240 combinations" in out
+    assert "240 checked in" in out and "s of CPU" in out
