@@ -1,22 +1,19 @@
 """What the MLflow UI is served for a store written by mcq, read through a real ``mlflow server``'s REST API.
 
 The store holds two seeds of two modalities and the report of them; the server runs on a free
-loopback port against it, as ``mlflow ui`` would (the UI reads exactly these endpoints).
+loopback port against it, as ``mlflow ui`` would (the UI reads exactly these endpoints); it boots
+while the runs are written.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
-import time
+import shutil
 import urllib.parse
 import urllib.request
 
 import pytest
+import server_support
 
 from mcq.cli import main as mcq_main
 from mcq.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND, VIEW_KEY, runs_link
@@ -25,50 +22,23 @@ from mcq.report.__main__ import main as report_main
 pytestmark = pytest.mark.slow
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
+def server(tmp_path_factory, mlflow_template):
     root = tmp_path_factory.mktemp("ui")
+    shutil.copyfile(mlflow_template, root / "mlflow.db")  # the store exists before the server opens it
     uri = f"sqlite:///{root / 'mlflow.db'}"
-    mp = pytest.MonkeyPatch()
-    mp.chdir(root)
-    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
-    overrides = ["run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=30", "run.snapshot_episodes=[10]"]
-    assert mcq_main(["-m", *overrides, "+tracking.tags.experiment=ui", f"tracking.uri={uri}"]) == 0
-    assert report_main(["experiment=ui", f"tracking.uri={uri}", f"out={root / 'report'}"]) == 0
-    mp.undo()
-    port = _free_port()
-    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri]
-    cmd += ["--host", "127.0.0.1", "--port", str(port), "--workers", "1"]
-    log = open(root / "server.log", "w")  # noqa: SIM115 (closed below, after the server)
-    proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
+    booting = server_support.start(root, uri)  # boots while the runs below are written
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert proc.poll() is None, (root / "server.log").read_text()
-            assert time.monotonic() < deadline, "mlflow server did not answer /health within 120 s"
-            time.sleep(0.3)
-        yield base
+        mp = pytest.MonkeyPatch()
+        mp.chdir(root)
+        mp.delenv("MLFLOW_TRACKING_URI", raising=False)
+        overrides = ["run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=30", "run.snapshot_episodes=[10]"]
+        assert mcq_main(["-m", *overrides, "+tracking.tags.experiment=ui", f"tracking.uri={uri}"]) == 0
+        assert report_main(["experiment=ui", f"tracking.uri={uri}", f"out={root / 'report'}"]) == 0
+        mp.undo()
+        yield booting.ready()
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        log.close()
+        booting.stop()
 
 
 def _get(base, route, **query):

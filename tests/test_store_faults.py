@@ -16,15 +16,10 @@ import sys
 import time
 
 import pytest
+import server_support
 from lifecycle_support import env, stop, wait_for
 
 from mcq.store import StoreError, mlflow_uri, open_store
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _fault(uri: str, **kwargs) -> tuple[StoreError, float]:
@@ -99,7 +94,7 @@ def test_a_postgresql_server_that_does_not_answer(tmp_path):
     assert err.exit_code == 1 and "the database does not answer (" in _one_line(err, uri)
     assert "timeout expired" in str(err)
     assert seconds < 15, seconds
-    uri = f"postgresql+psycopg2://mcq@127.0.0.1:{_free_port()}/studies"
+    uri = f"postgresql+psycopg2://mcq@127.0.0.1:{server_support.free_port()}/studies"
     err, seconds = _fault(uri)
     assert err.exit_code == 1 and "Connection refused" in _one_line(err, uri) and seconds < 15
 
@@ -175,45 +170,21 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
 
     backend = tmp_path / "server.db"
     shutil.copyfile(template_db, backend)
-    port = _free_port()
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mlflow",
-            "server",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--workers",
-            "1",
-            "--backend-store-uri",
-            f"sqlite:///{backend}",
-            "--artifacts-destination",
-            str(tmp_path / "artifacts"),
-        ],
-        cwd=tmp_path,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},  # no job runner beside it
-        start_new_session=True,
-    )
-    uri = f"http://127.0.0.1:{port}"
+    server = server_support.start(tmp_path, f"sqlite:///{backend}", artifacts=tmp_path / "artifacts")
     run = None
     try:
-        wait_for(lambda: _answers(port), timeout=120, poll=0.2, proc=server)
+        uri = server.ready()
         run = start(tmp_path, f"tracking.uri={uri}", "modality=fm3", "discretizer.bins=25", "run.max_episodes=200000")
         wait_for(lambda: [s for _, s in runs(backend)] == ["RUNNING"], proc=run)
-        os.killpg(server.pid, signal.SIGTERM)
-        server.wait(timeout=30)
+        os.killpg(server.proc.pid, signal.SIGTERM)
+        server.proc.wait(timeout=30)
         stopped = time.monotonic()
         out, err = run.communicate(timeout=60)
         seconds = time.monotonic() - stopped
     finally:
-        for proc in (run, server):
-            if proc is not None:
-                stop(proc)
+        if run is not None:
+            stop(run)
+        server.stop()
     assert run.returncode == 1, (out, err)
     lines = [line for line in err.splitlines() if line.strip() and "ep/s" not in line]
     assert len(lines) == 1 and lines[0].startswith(f"mcq: error: tracking.uri={uri}: the tracking server"), err
@@ -227,13 +198,3 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
     client = open_store(f"sqlite:///{backend}")
     got = client.get_run(run_id)
     assert got.info.status == "KILLED" and f"process {run.pid} " in got.data.tags[KILLED_REASON_TAG]
-
-
-def _answers(port: int) -> bool:
-    import urllib.request
-
-    try:
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=1) as r:
-            return r.status == 200
-    except OSError:
-        return False

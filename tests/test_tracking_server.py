@@ -10,15 +10,13 @@ test, skipped only where no server binaries exist).
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
-import time
-import urllib.request
 
 import numpy as np
 import pytest
-from test_study_postgres import _free_port, postgres_url  # noqa: F401  (the fixture)
+import server_support
+from test_study_postgres import postgres_url  # noqa: F401  (the fixture)
 
 pytestmark = pytest.mark.slow
 
@@ -33,37 +31,12 @@ def mlflow_server(tmp_path, postgres_url):  # noqa: F811
     conn.autocommit = True
     conn.cursor().execute("CREATE DATABASE mlflow_runs")
     conn.close()
-    port = _free_port()
-    log = open(tmp_path / "mlflow-server.log", "w")
-    server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1"]
-        + ["--backend-store-uri", str(url.set(database="mlflow_runs").render_as_string(hide_password=False))]
-        + ["--artifacts-destination", str(tmp_path / "server-artifacts")],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,  # its workers are ended with it
-    )
-    uri = f"http://127.0.0.1:{port}"
+    backend = url.set(database="mlflow_runs").render_as_string(hide_password=False)
+    server = server_support.start(tmp_path, backend, artifacts=tmp_path / "server-artifacts")
     try:
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                with urllib.request.urlopen(f"{uri}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert server.poll() is None and time.monotonic() < deadline, (tmp_path / "mlflow-server.log").read_text()
-            time.sleep(0.5)
-        yield uri
+        yield server.ready()
     finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait()
-        log.close()
+        server.stop()
 
 
 def test_two_sweeps_at_once_through_one_tracking_server(tmp_path, mlflow_server):
