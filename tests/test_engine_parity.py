@@ -183,6 +183,7 @@ def test_dense_and_sparse_storage_give_identical_fast_runs(compose, modality, bi
     assert all(d.snapshots[k].equals(s.snapshots[k]) for k in d.snapshots)
 
 
+@pytest.mark.slow  # gym engine past a table growth: seconds
 def test_dense_and_sparse_storage_give_identical_gym_runs_past_a_growth(compose):
     # The reference must hold too once a sparse table has grown (rows move on growth).
     common = (

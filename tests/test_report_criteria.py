@@ -165,6 +165,7 @@ def test_kaplan_meier_censors_rather_than_drops():
     assert none.median == inf and none.at(10) == 0
 
 
+@pytest.mark.slow  # bootstrap resamples: seconds
 def test_iqm_improvement_and_profiles_by_hand():
     x = np.array([0.0, 0.1, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
     assert iqm(x) == pytest.approx(np.mean([0.5, 0.6, 0.7, 0.8]))
