@@ -519,15 +519,11 @@ def register_configs() -> None:
 def _register_sweeper() -> None:
     """mcq's sweeper (``hydra/sweeper: cached`` in conf/config.yaml), through Hydra's public
     ``Plugins.register``: importing it stores its config, but Hydra's plugin scan cannot see it
-    in an editable install (pkgutil cannot list setuptools' editable namespace path entry).
-    Imported after the scan, which executes Hydra's core plugin modules again and so replaces
-    the ``BasicSweeper`` class it derives from."""
+    in an editable install (pkgutil cannot list setuptools' editable namespace path entry)."""
     from hydra.core.plugins import Plugins
-
-    plugins = Plugins.instance()
     from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
 
-    plugins.register(CachedSweeper)
+    Plugins.instance().register(CachedSweeper)
 
 
 def settings_from_config(cfg) -> Settings:

@@ -51,3 +51,12 @@ def test_a_bad_value_fails_as_in_hydra(loaders):
     for loader in (hydra_loader, cached):
         with pytest.raises(ConfigCompositionException, match="agent.alpha"):
             loader.load_sweep_config(master, ["agent.alpha=fast"])
+
+
+def test_the_sweeper_is_built_after_hydra_scans_its_plugins_again():
+    from hydra.core.singleton import Singleton
+    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
+
+    register_configs()
+    Singleton.set_state(Singleton.get_state())  # as joblib's workers do: the plugin scan runs again
+    assert CachedSweeper(max_batch_size=None).basic.max_batch_size is None

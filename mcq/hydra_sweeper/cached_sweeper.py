@@ -19,12 +19,14 @@ submitit). No ``from __future__ import annotations``: Hydra executes plugin modu
 
 import copy
 from dataclasses import dataclass
+from typing import Any
 
 from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
-from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra._internal.core_plugins import basic_sweeper
 from hydra.core.config_store import ConfigStore
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override
+from hydra.plugins.sweeper import Sweeper
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -64,13 +66,26 @@ class CachedSweepConfigLoader(ConfigLoaderImpl):
         return cfg
 
 
-class CachedSweeper(BasicSweeper):
-    """:class:`BasicSweeper` whose batch check and launcher compose through :class:`CachedSweepConfigLoader`."""
+class CachedSweeper(Sweeper):
+    """Hydra's :class:`BasicSweeper`, whose batch check and launcher compose through
+    :class:`CachedSweepConfigLoader`.
+
+    It holds a basic sweeper rather than deriving from one: Hydra's plugin scan executes its
+    core plugin modules again (a scan runs whenever its plugin registry is built anew), which
+    replaces the ``BasicSweeper`` class whose ``__init__`` names itself, so a subclass defined
+    before a scan fails to construct after it. The module's current class is used instead.
+    """
+
+    def __init__(self, max_batch_size: int | None = None, params: dict[str, str] | None = None) -> None:
+        self.basic = basic_sweeper.BasicSweeper(max_batch_size=max_batch_size, params=params)
 
     def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
         loader = CachedSweepConfigLoader(hydra_context.config_loader.get_search_path())
         context = HydraContext(config_loader=loader, callbacks=hydra_context.callbacks)
-        super().setup(hydra_context=context, task_function=task_function, config=config)
+        self.basic.setup(hydra_context=context, task_function=task_function, config=config)
+
+    def sweep(self, arguments: list[str]) -> Any:
+        return self.basic.sweep(arguments)
 
 
 @dataclass
