@@ -1,7 +1,8 @@
 # Root config of `python -m mcq.study`: a training run's config (config.yaml and its groups:
-# env, modality, discretizer, agent) plus a study definition from studies/ under `study`.
+# env, modality, discretizer, agent, eval) plus a study definition from studies/ under `study`.
 # The definition says what is measured (space, seeds, objective, sampler, pruner, n_trials);
 # the keys below say how this invocation runs it, and may change when a study is resumed.
+# A study is one long job in the launch folder: no output folder, no log file.
 defaults:
   - config
   - study: tuned
@@ -19,3 +20,44 @@ study:
 
 tracking:
   experiment: mcq-studies # parent run per study, a nested child run per trial
+
+hydra:
+  run:
+    dir: .
+  help:  # `python -m mcq.study --help` (Hydra's help template)
+    app_name: mcq.study
+    header: |
+      python -m mcq.study [study=<name>] [modality=<fm>] [key=value ...]
+
+      Runs, or resumes, the Optuna study <name> (a file in studies/) of one modality: every
+      trial trains the agent on the study's seeds with parameters from its search space, and
+      the study ends with its best parameters beside the paper's on the same seeds. Trials live
+      in an Optuna storage (study.storage); MLflow shows them as one parent run per study with
+      a child run per trial. The same command again resumes the study; study.workers=N runs N
+      worker processes on one storage, and commands on other machines may share it.
+
+      Any key of python -m mcq's config can be set (modality=fm3, agent.gamma=0.99,
+      run.max_episodes=3000); study.<key> overrides the definition (study.n_trials=200,
+      study.space.agent.alpha.high=0.5, study.objective.metric=episodes_to_robust_solve) and
+      the options below (study.workers, study.storage, study.compare=[fm0,fm1,...] compares
+      those modalities' studies instead of optimising). One study per command: no -m.
+      Exit codes: 0 done, 1 the storage is down or the study fell short of n_trials, 2 bad
+      input (one line naming key, value and what is allowed), 130 Ctrl-C, 143 SIGTERM
+      (finished trials are kept: the same command resumes).
+
+      Examples:
+        python -m mcq.study study=tuned modality=fm3
+        python -m mcq.study study=tuned modality=fm3 study.workers=2
+        python -m mcq.study study=paper_grid modality=fm0
+        python -m mcq.study study=tuned 'study.compare=[fm0,fm1,fm2,fm3,fm4]'
+    footer: |
+      A study file's keys are described in README.md (Studies); the run's keys in mcq/settings.py.
+      Related commands: python -m mcq --help, python -m mcq.report --help. Hydra's own flags: --hydra-help.
+    template: |
+      ${hydra.help.header}
+      == Config groups (group=option) ==
+      ${mcq.groups:study,modality,discretizer,agent,eval,env}
+
+      == Keys and their values (key=value) ==
+      $CONFIG
+      ${hydra.help.footer}

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from mcq.settings import ConfigError
 
-__all__ = ["JOB_CHECK_LIMIT", "compose_config", "check_command_line", "check_overrides", "check_jobs", "config_groups"]
+__all__ = ["JOB_CHECK_LIMIT", "compose_config", "check_command_line", "check_jobs", "config_groups"]
 
 JOB_CHECK_LIMIT = 500
 """Combinations a sweep check validates one by one. Above it, the check validates a sample of
@@ -94,12 +94,14 @@ def check_command_line(
     validate: Callable[[object], object],
     multirun: bool,
     overlay_groups: Sequence[str] = (),
+    no_sweep: str = "a sweep needs -m (multirun); allowed: one value",
 ) -> int:
     """Compose the command line's config and validate it, or every job of its sweep.
 
     Raises :class:`ConfigError`; returns the number of configs checked. Overrides of
     ``hydra.*`` are Hydra's own and left to it. ``overlay_groups`` are groups of
-    ``# @package _global_`` overlays that define a sweep: they need ``-m`` and a ``+``.
+    ``# @package _global_`` overlays that define a sweep: they need ``-m`` and a ``+``;
+    ``no_sweep`` says why a sweep value without ``-m`` is refused.
     """
     from hydra import compose
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -133,7 +135,7 @@ def check_command_line(
                 "allowed: with one, e.g. python -m mcq -m +experiment=exp3 seeds=5 (a single run: run.seed=N)",
             )
         if o.is_sweep_override() and not multirun:
-            raise ConfigError(key, text.split("=", 1)[-1], "a sweep needs -m (multirun); allowed: one value")
+            raise ConfigError(key, text.split("=", 1)[-1], no_sweep)
     plain = [text for o, text in zip(parsed, overrides) if not o.is_sweep_override()]
     with _initialize(conf_dir):
         try:
@@ -155,17 +157,6 @@ def check_command_line(
             validate(cfg)  # the reason a sweep came out empty (seeds=0) is usually a bad value
             raise ConfigError("-m", " ".join(overrides), "the sweep has no jobs; allowed: a sweep of one value or more")
         return check_jobs(config_name, jobs, validate, groups)
-
-
-def check_overrides(conf_dir: Path, config_name: str, overrides: list[str], validate) -> None:
-    """:func:`check_command_line` for a command that runs one job (no sweeps); ``validate``
-    receives the config as a plain dict."""
-    from omegaconf import OmegaConf
-
-    def plain(cfg):
-        return validate(OmegaConf.to_container(cfg, resolve=True, enum_to_str=True))
-
-    check_command_line(conf_dir, config_name, overrides, plain, multirun=False)
 
 
 def _sample(jobs: list[list[str]], limit: int, seed: int = 0) -> list[list[str]]:

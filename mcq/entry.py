@@ -48,6 +48,36 @@ class App:
     """The config folder the command composes from."""
     register: Callable[[], None] | None = None
     """Registers the command's own schema in Hydra's ConfigStore (the run's is always there)."""
+    one_job: str = "this command runs one job"
+    """Why ``-m`` and sweep values are refused (a command without :attr:`multirun`)."""
+
+
+OPTION_NOTES: dict[str, dict[str, str]] = {}
+"""{group: {option: note}}: what ``--help`` says beside an option (a broken study file)."""
+
+
+def _help_groups(*groups: str) -> str:
+    """The ``${mcq.groups:a,b}`` of a help template: those groups and their options, Hydra's way.
+
+    Hydra's ``$APP_CONFIG_GROUPS`` lists every group, the internal ones (``schema``, the
+    report's folder) too; a template names the groups a user chooses from instead.
+    """
+    from hydra.core.global_hydra import GlobalHydra
+
+    loader = GlobalHydra.instance().config_loader()
+    lines = []
+    for group in groups:
+        notes = OPTION_NOTES.get(group, {})
+        options = [f"{o} ({notes[o]})" if o in notes else o for o in sorted(loader.get_group_options(group))]
+        lines.append(f"{group}: {', '.join(options)}")
+    return "\n".join(lines)
+
+
+def _register_help() -> None:
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("mcq.groups"):
+        OmegaConf.register_new_resolver("mcq.groups", _help_groups)
 
 
 def fail(prog: str, exc: BaseException, code: int = EXIT_BAD_INPUT) -> int:
@@ -85,6 +115,7 @@ def _run(app: App, argv: list[str]) -> int:
     from mcq.settings import ConfigError, register_configs
 
     register_configs()
+    _register_help()
     if app.register is not None:
         app.register()
     try:
@@ -93,11 +124,18 @@ def _run(app: App, argv: list[str]) -> int:
         return int(exc.code or 0)
     informational = args.help or args.hydra_help or args.info or args.cfg or args.shell_completion
     if args.multirun and not app.multirun:
-        return fail(app.prog, ConfigError("-m", None, "this command runs one job; allowed: key=value overrides"))
+        return fail(app.prog, ConfigError("-m", None, f"{app.one_job}; allowed: key=value overrides"))
     if not informational:
+        no_sweep = "a sweep needs -m (multirun)" if app.multirun else app.one_job
         try:
             check_command_line(
-                app.conf_dir, app.config_name, list(args.overrides), app.validate, args.multirun, app.overlays
+                app.conf_dir,
+                app.config_name,
+                list(args.overrides),
+                app.validate,
+                args.multirun,
+                app.overlays,
+                f"{no_sweep}; allowed: one value",
             )
         except ConfigError as exc:
             return fail(app.prog, exc)

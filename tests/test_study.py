@@ -9,14 +9,12 @@ import json
 
 import optuna
 import pytest
-from test_study_support import children, load, states, study_args
+from test_study_support import children, load, parsed, states, study_args
 
 from mcq.study.catalog import study_names
-from mcq.study.command import compose_study, main, parse_config
+from mcq.study.command import main
 
-
-def _parsed(*overrides):
-    return parse_config(compose_study(list(overrides)))
+_parsed = parsed
 
 
 @pytest.mark.parametrize("name", ["tuned", "paper_grid"])
@@ -300,6 +298,8 @@ def test_a_broken_study_file_breaks_only_its_own_study(tmp_path, monkeypatch, ca
         len(lines) == 1
         and f"study=broken is not allowed; its file does not parse: {folder / 'broken.yaml'}:2" in lines[0]
     )
-    assert main(["--help"]) == 0 and "tuned" in capsys.readouterr().out
-    run_cfg, raw, defn, options, settings = parse_config(compose_study(["study=tuned"]))
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "study: broken (broken: " in out and ", tuned" in out
+    run_cfg, raw, defn, options, settings = parsed("study=tuned")
     assert defn.definition == "tuned"

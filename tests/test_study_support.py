@@ -23,6 +23,15 @@ def study_args(tmp_path, *extra: str, storage: str | None = None, tracking: bool
     return [*args, *extra]
 
 
+def parsed(*overrides: str):
+    """The checked :class:`~mcq.study.command.StudyCommand` of a command line, composed as the command does."""
+    from mcq.config_check import compose_config
+    from mcq.study.command import APP, validate
+
+    APP.register()
+    return validate(compose_config(APP.conf_dir, APP.config_name, list(overrides)))
+
+
 def env() -> dict:
     return {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
 
@@ -109,6 +118,7 @@ def states(ts) -> dict:
 __all__ = [
     "TINY",
     "study_args",
+    "parsed",
     "run_command",
     "start_command",
     "signal_group",

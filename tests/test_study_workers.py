@@ -205,7 +205,7 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
             proc,
         )
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 130, (tmp_path / "second.log").read_text()
+        assert proc.wait(timeout=60) == 143, (tmp_path / "second.log").read_text()
     finally:
         signal_group(proc, signal.SIGKILL)
     # (a signal that lands while a worker asks or tells may leave that trial RUNNING: it goes stale)

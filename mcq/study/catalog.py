@@ -4,20 +4,23 @@ They live beside ``conf/`` rather than in it because a definition is an experime
 building block of a run; registering each file in Hydra's ConfigStore lets
 ``python -m mcq.study study=<name>`` select one and ``study.<key>=...`` override any of its
 keys like any other config value. The file's name is recorded as ``study.definition``.
-A file that does not parse is left out and remembered with its error, so that only the
-study it defines fails (naming the file and line) while the others and ``--help`` still work.
+A file that does not parse is registered empty and remembered with its error, so that only
+the study it defines fails (naming the file and line) while the others and ``--help`` (which
+marks it broken) still work.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from mcq.cli import CONF_DIR
+from mcq.entry import CONF_DIR, OPTION_NOTES
 from mcq.settings import ConfigError
 
-__all__ = ["STUDIES_DIR", "study_names", "register_studies", "check_study_file"]
+__all__ = ["STUDIES_DIR", "BROKEN", "study_names", "register_studies", "check_study_file"]
 
 STUDIES_DIR = CONF_DIR.parent / "studies"
+BROKEN: dict[str, str] = {}
+"""{name: the one-line reason its file does not parse}, as last registered."""
 
 
 def study_names(folder: Path | None = None) -> list[str]:
@@ -40,24 +43,24 @@ def _load(path: Path):
     return node if isinstance(node, DictConfig) else f"{path}:1: a study file is a mapping of keys"
 
 
-def register_studies(folder: Path | None = None) -> dict[str, str]:
-    """Store every parseable ``<folder>/<name>.yaml`` as ``study/<name>``; returns {name: error} of the others."""
+def register_studies(folder: Path | None = None) -> None:
+    """Store every ``<folder>/<name>.yaml`` as ``study/<name>``; a broken one empty, its error in :data:`BROKEN`."""
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
-    broken = {}
+    cs.repo.pop("study", None)  # a file removed since the last registration is no study any more
+    BROKEN.clear()
     folder = folder or STUDIES_DIR
     for name in study_names(folder):
         node = _load(folder / f"{name}.yaml")
         if isinstance(node, str):
-            broken[name] = node
-            continue
+            BROKEN[name], node = node, {}
         node["definition"] = name
         cs.store(group="study", name=name, node=node)
-    return broken
+    OPTION_NOTES["study"] = {name: f"broken: {error}" for name, error in BROKEN.items()}
 
 
-def check_study_file(name: str, broken: dict[str, str]) -> None:
+def check_study_file(name: str) -> None:
     """Raise the one-line error of the chosen study when its file is broken."""
-    if name in broken:
-        raise ConfigError("study", name, f"its file does not parse: {broken[name]}")
+    if name in BROKEN:
+        raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import signal
 import time
 from contextlib import ExitStack
 from datetime import datetime
@@ -139,68 +138,63 @@ def run_study(
     from mcq.study.baseline import evaluate_baseline
     from mcq.study.storage import open_storage, resolve_url, shown_url
     from mcq.study.summary import summary_table
-    from mcq.study.worker import WorkerJob, counted, raise_interrupt, run_workers
+    from mcq.study.worker import WorkerJob, counted, run_workers
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     started = time.perf_counter()
     url = resolve_url(options.storage)
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or study_name(defn.definition, settings)
-    old_term = signal.signal(signal.SIGTERM, raise_interrupt)  # SIGTERM ends like Ctrl-C: the sync still runs
     tracker = None
-    interrupted, problems, baseline = False, [], None
-    try:
-        with ExitStack() as stack:
-            study, created = open_study(storage, name, defn, settings, run_cfg, raw)
-            fail_stale(study, options.grace_seconds)
-            before = _finished(study)
-            echo(
-                f"mcq.study: {name}: {counted(study)} of {defn.n_trials} trials in {shown_url(url)}; "
-                f"{options.workers} worker(s) run until COMPLETE + PRUNED reach {defn.n_trials}"
-            )
-            job = WorkerJob(name, url, options.heartbeat_seconds, options.grace_seconds, defn, run_cfg, creator=created)
+    interrupted, problems, baseline = None, [], None
+    with ExitStack() as stack:
+        study, created = open_study(storage, name, defn, settings, run_cfg, raw)
+        fail_stale(study, options.grace_seconds)
+        before = _finished(study)
+        echo(
+            f"mcq.study: {name}: {counted(study)} of {defn.n_trials} trials in {shown_url(url)}; "
+            f"{options.workers} worker(s) run until COMPLETE + PRUNED reach {defn.n_trials}"
+        )
+        job = WorkerJob(name, url, options.heartbeat_seconds, options.grace_seconds, defn, run_cfg, creator=created)
 
-            def open_tracking() -> None:  # while the worker processes start
-                nonlocal tracker
-                if settings.tracking.enabled:
-                    from mcq.study.tracking import StudyTracking
+        def open_tracking() -> None:  # while the worker processes start
+            nonlocal tracker
+            if settings.tracking.enabled:
+                from mcq.study.tracking import StudyTracking
 
-                    tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
-                    stack.enter_context(tracker)
-                    echo(f"mcq.study: MLflow parent run {tracker.parent_id} at {settings.tracking.uri}")
+                tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
+                stack.enter_context(tracker)
+                echo(f"mcq.study: MLflow parent run {tracker.parent_id} at {settings.tracking.uri}")
 
-            try:
-                if counted(study) < defn.n_trials:
-                    # the command fails stale trials too: a stopped worker's, once the others are done
-                    problems = run_workers(
-                        job, options.workers, echo, open_tracking, lambda: fail_stale(study, options.grace_seconds)
-                    )
-                else:
-                    open_tracking()
-                for p in problems:
-                    echo(f"mcq.study: {p}")
-                _wait_for_running(study, options, echo)
-                if options.evaluate_baseline:
-                    echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
-                    baseline = evaluate_baseline(study, defn, run_cfg)
-            except KeyboardInterrupt:
-                interrupted = True
-            finally:
-                if tracker is not None:
-                    echo(f"mcq.study: {tracker.sync()} new child run(s) in MLflow")
-            ran = _finished(study) - before
-            wall = time.perf_counter() - started
-            table = summary_table(study, defn, settings, baseline)
-            echo(table)
-            echo(
-                f"mcq.study: {ran} trials in {wall:.1f} s ({ran / wall:.2f} trials/s) with {options.workers} worker(s)"
-            )
+        try:
+            if counted(study) < defn.n_trials:
+                # the command fails stale trials too: a stopped worker's, once the others are done
+                problems = run_workers(
+                    job, options.workers, echo, open_tracking, lambda: fail_stale(study, options.grace_seconds)
+                )
+            else:
+                open_tracking()
+            for p in problems:
+                echo(f"mcq.study: {p}")
+            _wait_for_running(study, options, echo)
+            if options.evaluate_baseline:
+                echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
+                baseline = evaluate_baseline(study, defn, run_cfg)
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (mcq.signals): the sync still runs
+            interrupted = exc
+        finally:
             if tracker is not None:
-                tracker.finish(table, baseline, wall, ran, figures=settings.tracking.figures and not interrupted)
-            if interrupted:
-                raise KeyboardInterrupt
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
+                echo(f"mcq.study: {tracker.sync()} new child run(s) in MLflow")
+        ran = _finished(study) - before
+        wall = time.perf_counter() - started
+        table = summary_table(study, defn, settings, baseline)
+        echo(table)
+        echo(f"mcq.study: {ran} trials in {wall:.1f} s ({ran / wall:.2f} trials/s) with {options.workers} worker(s)")
+        if tracker is not None:
+            tracker.finish(table, baseline, wall, ran, figures=settings.tracking.figures and interrupted is None)
+        if interrupted is not None:
+            echo("mcq.study: finished trials are kept: re-run the same command to resume")
+            raise interrupted
     if tracker is not None:
         echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {settings.tracking.uri}")
     return 0 if counted(study) >= defn.n_trials else 1

@@ -35,7 +35,7 @@ import numpy as np
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted", "raise_interrupt"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted"]
 
 FAILURES_PER_TRIAL = 10
 """A study gives up after this many trials per ``n_trials`` failed by their own error (a bad space)."""
@@ -162,17 +162,15 @@ def _requeue_interrupted(study, storage, trial_id: int | None) -> None:
         storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as for a stale trial
 
 
-def raise_interrupt(signum, frame):
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
 def _process_main(job: WorkerJob, index: int) -> None:
-    """Entry point of a spawned worker: exit 0 done, 130 interrupted, 1 failed (one line)."""
-    signal.signal(signal.SIGTERM, raise_interrupt)
+    """Entry point of a spawned worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line)."""
+    from mcq import signals
+
+    signals.install()
     try:
         run_worker(job, index, echo=lambda s: print(s, flush=True))
-    except KeyboardInterrupt:
-        sys.exit(130)
+    except KeyboardInterrupt as exc:
+        sys.exit(signals.exit_code(exc))
     except Exception as exc:
         print(f"mcq.study: worker {index} stopped: {type(exc).__name__}: {exc}".splitlines()[0], flush=True)
         sys.exit(1)
@@ -187,18 +185,17 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
     workers from the terminal itself; SIGTERM sent to this command alone is passed on to them.
     Either way this raises KeyboardInterrupt once every worker has ended.
     """
-    stop: list[int] = []
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    from mcq import signals
+
     if n == 1:
-        signal.signal(signal.SIGTERM, raise_interrupt)
-        try:
-            if on_start is not None:
-                on_start()
-            run_worker(job, 0, echo)
-            return []
-        finally:
-            signal.signal(signal.SIGTERM, old[signal.SIGTERM])
+        if on_start is not None:
+            on_start()
+        run_worker(job, 0, echo)
+        return []
     import multiprocessing as mp
+
+    stop: list[int] = []
+    old = {s: signal.getsignal(s) for s in signals.HANDLED}
 
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_process_main, args=(job, i), name=f"mcq-study-worker-{i}") for i in range(n)]
@@ -231,15 +228,13 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    if stop:
-        raise KeyboardInterrupt(signal.Signals(stop[0]).name)
     problems = []
     for i, p in enumerate(procs):
-        if p.exitcode == 130:
-            stop.append(signal.SIGINT)
+        if p.exitcode in signals.EXIT_CODES:
+            stop.append(p.exitcode - 128)
         elif p.exitcode:
             how = f"was killed ({signal.Signals(-p.exitcode).name})" if p.exitcode < 0 else f"exited {p.exitcode}"
             problems.append(f"worker {i} {how}")
     if stop:
-        raise KeyboardInterrupt("a worker was interrupted")
+        raise signals.Terminated() if stop[0] == signal.SIGTERM else KeyboardInterrupt(signals.signal_name(stop[0]))
     return problems

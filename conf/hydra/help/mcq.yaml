@@ -21,7 +21,7 @@ footer: |
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
-  $APP_CONFIG_GROUPS
+  ${mcq.groups:modality,discretizer,agent,eval,env,experiment}
 
   == Keys and their values (key=value) ==
   $CONFIG
