@@ -10,6 +10,7 @@ seeds: 5
 objective:
   statistic: mean
   unsolved_penalty: 1000
+  metric: episodes_to_solve
 sampler:
   _target_: grid          # every point enqueued once, when the study is created
 pruner:

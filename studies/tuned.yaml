@@ -6,8 +6,10 @@ description: >-
 n_trials: 100             # COMPLETE + PRUNED trials of the study, across invocations and workers
 seeds: 5                  # every trial trains on seeds 0..4 (the paper baseline too)
 objective:
-  statistic: mean         # mean or median of the seeds' episodes_to_solve
+  statistic: mean         # mean or median of the seeds' values of the metric
   unsolved_penalty: 1000  # an unsolved seed counts run.max_episodes + 1000 episodes
+  metric: episodes_to_solve  # or episodes_to_robust_solve (run.solve_rule=greedy), or
+                             # final_eval_success (maximised; run.solve_rule=none)
 sampler:                  # any Optuna sampler: a short name (tpe, random, grid, qmc, gp, cmaes) or a
   _target_: tpe           # class path; the other keys are its keyword arguments
   seed: 0                 # the study's base seed; each worker process derives its own from it

@@ -97,6 +97,16 @@ def test_paper_grid_is_a_full_grid_without_pruning():
         (["study.objective.unsolved_penalty=inf"], "study.objective.unsolved_penalty=inf is not allowed"),
         (["study.objective.unsolved_penalty=-1"], "study.objective.unsolved_penalty=-1 is not allowed"),
         (["study.objective.statistic=mode"], "study.objective.statistic=mode is not allowed; allowed: mean, median"),
+        (
+            ["study.objective.metric=episodes_to_robust_solve"],
+            "study.objective.metric=episodes_to_robust_solve is not allowed; it needs run.solve_rule=greedy "
+            "(this run's is streak); allowed with run.solve_rule=streak: episodes_to_solve",
+        ),
+        (
+            ["study.objective.metric=final_eval_success", "run.solve_rule=none", "eval.every=0"],
+            "study.objective.metric=final_eval_success is not allowed; it needs eval.every > 0",
+        ),
+        (["study.objective.metric=reward"], "study.objective.metric=reward is not allowed; allowed: episodes_to_solve"),
         (["study.grace_seconds=1.5"], "study.grace_seconds=1.5 is not allowed; allowed: an integer >= 2"),
         (["study.n_trials=0"], "study.n_trials=0 is not allowed"),
         (["study=paper_grid", "study.n_trials=30"], "allowed: 1 ... 24 (the grid has 24 points)"),
@@ -271,6 +281,32 @@ def test_the_wilcoxon_pruner_stops_a_clearly_bad_trial_before_its_last_seed(tmp_
     assert bad.params["run.max_episodes"] == 40 and bad.state.name == "PRUNED"
     done = len(bad.user_attrs["seeds"])
     assert done < 6 and sorted(bad.intermediate_values) == list(range(done))  # step = the seed
+
+
+@pytest.mark.slow
+def test_the_objective_metric_sets_the_direction_and_a_resume_keeps_it(tmp_path, capsys):
+    url = f"sqlite:///{tmp_path / 'optuna.db'}"
+    greedy = ["eval.every=4", "eval.starts=2", "eval.consecutive=1", "eval.threshold=0"]
+    robust = study_args(tmp_path, "study.n_trials=2", "run.solve_rule=greedy", *greedy, tracking=False)
+    assert main([*robust, "study.objective.metric=episodes_to_robust_solve", "study.name=robust"]) == 0
+    study = load(url, "robust")
+    assert study.direction.name == "MINIMIZE"
+    # threshold 0: the first evaluation (after episode 4) is a success, so the run stops there
+    assert [r["value"] for r in study.trials[0].user_attrs["seeds"]] == [4, 4]
+
+    final = study_args(tmp_path, "study.n_trials=3", "run.solve_rule=none", *greedy, "study.evaluate_baseline=true")
+    assert main([*final, "study.objective.metric=final_eval_success"]) == 0
+    assert "mean final_eval_success over seeds 0,1, maximised" in capsys.readouterr().out
+    study = load(url)
+    assert study.direction.name == "MAXIMIZE" and len(study.trials) == 3
+    assert all(0 <= t.value <= 1 for t in study.trials)
+    (parent,), kids = children(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    assert parent.data.metrics["best_value"] == max(t.value for t in study.trials)
+    assert all("seed_final_eval_success" in k.data.metrics for k in kids)
+    # the same study scored by another metric is another measurement: refused, nothing added
+    assert main([*final, "study.n_trials=4"]) == 2
+    assert "study.name=tuned-fm0 is not allowed; a study of that name" in capsys.readouterr().err
+    assert len(load(url).trials) == 3
 
 
 def test_an_unwritable_sqlite_storage_is_one_line_exit_1(tmp_path, capsys):

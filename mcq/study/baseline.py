@@ -40,6 +40,7 @@ def _attr(defn: StudyDefinition, run_cfg: dict) -> str:
         "cfg": {k: v for k, v in cfg.items() if k != "tracking"},
         "seeds": list(defn.seeds),
         "objective": [defn.objective.statistic, defn.objective.unsolved_penalty],
+        **({"metric": defn.objective.metric} if defn.objective.evaluates else {}),  # keys of old studies kept
     }
     return "baseline." + hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
 

@@ -114,7 +114,7 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
                 [t.number for t in done], np.minimum.accumulate([t.value for t in done]), where="post", label=b.modality
             )
     ax.set_xticks(x, [b.modality for b in bests])
-    ax.set_ylabel(f"{defn.objective.statistic} episodes to solve (dots: seeds)")
+    ax.set_ylabel(f"{defn.objective.statistic} {defn.objective.metric} (dots: seeds)")
     ax.set_title("each modality tuned on its own vs the paper's shared parameters")
     ax.legend()
     hist.set_xlabel("trial")

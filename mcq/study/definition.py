@@ -22,7 +22,15 @@ from mcq.study.algorithms import Algorithm, parse_algorithm
 from mcq.study.search_space import SearchSpace, parse_space
 from mcq.study.typed import build, rule, typed_value
 
-__all__ = ["DEFINITION_KEYS", "Objective", "StudyDefinition", "parse_definition", "study_name", "baseline_config"]
+__all__ = [
+    "DEFINITION_KEYS",
+    "METRICS",
+    "Objective",
+    "StudyDefinition",
+    "parse_definition",
+    "study_name",
+    "baseline_config",
+]
 
 DEFINITION_KEYS = (
     "definition",
@@ -37,6 +45,17 @@ DEFINITION_KEYS = (
 )
 
 
+DEFAULT_METRIC = "episodes_to_solve"
+METRICS = {
+    "episodes_to_solve": ("minimize", ("streak", "none")),
+    "episodes_to_robust_solve": ("minimize", ("greedy",)),
+    "final_eval_success": ("maximize", ("none",)),
+}
+"""Each per-seed metric a study may score: its direction, and the ``run.solve_rule`` values it
+is measured under (the episodes to a solve need the rule that stops there; the final greedy
+evaluation is of a run that trained its whole budget)."""
+
+
 @dataclass(frozen=True)
 class Objective:
     statistic: Literal["mean", "median"]
@@ -44,6 +63,25 @@ class Objective:
     unsolved_penalty: float = rule("a number of episodes >= 0", lambda v: v >= 0)
     """Episodes added to ``run.max_episodes`` for a seed that never solved, so that an unsolved
     seed always scores worse than any solved one."""
+    metric: Literal["episodes_to_solve", "episodes_to_robust_solve", "final_eval_success"] = DEFAULT_METRIC
+    """The seed's score: ``episodes_to_solve`` (the streak, minimised), ``episodes_to_robust_solve``
+    (greedy evaluations, minimised; run.solve_rule=greedy) or ``final_eval_success`` (the last
+    greedy evaluation's share of starts reaching the goal, maximised; run.solve_rule=none)."""
+
+    @property
+    def direction(self) -> str:
+        return METRICS[self.metric][0]
+
+    @property
+    def evaluates(self) -> bool:
+        """Whether the score needs the greedy evaluations (else trials train without them)."""
+        return self.metric != DEFAULT_METRIC
+
+    def measured(self, raw: dict) -> dict:
+        """The objective as fingerprints hash it: the file's keys, the metric only when not the default
+        (so that studies made before the metric existed keep their fingerprint)."""
+        out = {k: v for k, v in raw.items() if k != "metric"}
+        return out if self.metric == DEFAULT_METRIC else {**out, "metric": self.metric}
 
 
 @dataclass(frozen=True)
@@ -85,15 +123,19 @@ class StudyDefinition:
         """Hash of what the objective measures: run config (less seed and tracking), space, seeds, objective."""
         measured = {k: v for k, v in run_cfg.items() if k != "tracking"}
         measured["run"] = {k: v for k, v in measured.get("run", {}).items() if k != "seed"}
-        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds), "objective": raw["objective"]}
+        objective = self.objective.measured(raw["objective"])
+        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds), "objective": objective}
         return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def describe_objective(self, settings: Settings) -> str:
+        o = self.objective
         seeds = ",".join(map(str, self.seeds))
+        if o.metric == "final_eval_success":
+            return f"{o.statistic} {o.metric} over seeds {seeds}, maximised"
         return (
-            f"{self.objective.statistic} episodes_to_solve over seeds {seeds} "
+            f"{o.statistic} {o.metric} over seeds {seeds}, minimised "
             f"(an unsolved seed counts run.max_episodes {settings.run.max_episodes} "
-            f"+ penalty {self.objective.unsolved_penalty:g} = {self.unsolved_value(settings):g})"
+            f"+ penalty {o.unsolved_penalty:g} = {self.unsolved_value(settings):g})"
         )
 
 
@@ -123,10 +165,21 @@ def parse_definition(raw: dict, run_cfg: dict) -> StudyDefinition:
     for k in ("n_trials", "seeds", "objective", "sampler", "pruner", "space"):
         if k not in raw:
             raise ConfigError(f"study.{k}", "missing", "every study file gives it (see studies/tuned.yaml)")
-    settings_from_dict(run_cfg)
+    settings = settings_from_dict(run_cfg)
     space = parse_space(raw["space"], run_cfg)
     seeds = _seeds(raw["seeds"])
     objective = build(Objective, raw["objective"], "study.objective")
+    solve_rule = str(settings.run.solve_rule)
+    if solve_rule not in METRICS[objective.metric][1]:
+        fits = [m for m, (_, rules) in METRICS.items() if solve_rule in rules]
+        raise ConfigError(
+            "study.objective.metric",
+            objective.metric,
+            f"it needs run.solve_rule={' or '.join(METRICS[objective.metric][1])} (this run's is {solve_rule}); "
+            f"allowed with run.solve_rule={solve_rule}: {', '.join(fits)}",
+        )
+    if objective.evaluates and settings.eval.every == 0:
+        raise ConfigError("study.objective.metric", objective.metric, "it needs eval.every > 0 (greedy evaluations)")
     sampler = parse_algorithm("study.sampler", raw["sampler"], "tpe")
     pruner = parse_algorithm("study.pruner", raw["pruner"], "median")
     n_trials = raw["n_trials"]

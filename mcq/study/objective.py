@@ -1,8 +1,10 @@
-"""A trial's score: episodes to solve over its seeds, with unsolved seeds penalised.
+"""A trial's score: a metric of each seed's run (``study.objective.metric``), combined over its seeds.
 
-The question a study answers is "how many episodes does this modality need", so the score is
-``episodes_to_solve`` itself; a seed that never solves counts ``run.max_episodes`` plus a
-stated penalty, so that it ranks below every seed that solved. Each seed is one step for the
+The question a study answers is "how many episodes does this modality need", so the default
+score is ``episodes_to_solve`` itself (``episodes_to_robust_solve`` asks the same of greedy
+evaluations; ``final_eval_success`` how good the policy is after the whole budget); a seed
+that never solves counts ``run.max_episodes`` plus a stated penalty, so that it ranks below
+every seed that solved. Each seed is one step for the
 pruner: after it the trial reports the running statistic (step = seeds done), or, for the
 Wilcoxon pruner, which pairs trials seed by seed, that seed's own value (step = the seed).
 The seeds' outcomes are stored on the trial (user attribute ``seeds``) as they finish, so a
@@ -19,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mcq.metrics import summary_metrics
+from mcq.metrics import result_eval_metrics, summary_metrics
 from mcq.settings import settings_from_dict
 from mcq.study.definition import StudyDefinition
 
@@ -35,7 +37,7 @@ ERROR_ATTR = "error"
 class SeedResult:
     seed: int
     value: float
-    """episodes_to_solve, or the unsolved value."""
+    """The metric's value (episodes to a solve: the unsolved value if none)."""
     solved: bool
     episodes: int
     max_win_streak: int
@@ -51,16 +53,22 @@ def aggregate(values, statistic: str) -> float:
 
 
 def run_seed(cfg: dict, seed: int, defn: StudyDefinition) -> SeedResult:
-    """Train once on ``seed``; recording switched off since nothing here looks at it."""
+    """Train once on ``seed``; recording switched off since nothing here looks at it, and the
+    greedy evaluations too unless the metric scores them (they leave training bit-identical,
+    and cost about half as much as the training itself)."""
     from mcq.training import train
 
+    metric = defn.objective.metric
     run = dict(cfg["run"])
     run.update(seed=seed, record_every=max(1, int(run.get("max_episodes", 1))), snapshot_episodes=[])
-    settings = settings_from_dict({**cfg, "run": run})
+    evaluation = dict(cfg.get("eval") or {}, **({} if defn.objective.evaluates else {"every": 0}))
+    settings = settings_from_dict({**cfg, "run": run, "eval": evaluation})
     result = train(settings)
     summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
-    solved = "episodes_to_solve" in summary
-    value = summary["episodes_to_solve"] if solved else defn.unsolved_value(settings)
+    if defn.objective.evaluates:
+        summary.update(result_eval_metrics(result)[0])
+    value = summary.get(metric, defn.unsolved_value(settings))
+    solved = bool(summary["robust_solved"]) if metric == "final_eval_success" else metric in summary
     return SeedResult(
         seed, float(value), solved, result.episodes, int(summary["max_win_streak"]), result.train_seconds, result.engine
     )

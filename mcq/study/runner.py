@@ -40,7 +40,7 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
 
     fingerprint = defn.fingerprint(run_cfg, raw)
     try:
-        study = optuna.create_study(study_name=name, storage=storage, direction="minimize")
+        study = optuna.create_study(study_name=name, storage=storage, direction=defn.objective.direction)
         created = True
     except optuna.exceptions.DuplicatedStudyError:
         study = optuna.load_study(study_name=name, storage=storage)

@@ -23,8 +23,12 @@ def state_counts(study) -> dict[str, int]:
 
 
 def best_trial(study):
+    """The best complete trial in the study's direction, the first of equals."""
+    from optuna.study import StudyDirection
+
+    sign = 1 if study.direction == StudyDirection.MINIMIZE else -1
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    return min(done, key=lambda t: (t.value, t.number)) if done else None
+    return min(done, key=lambda t: (sign * t.value, t.number)) if done else None
 
 
 def _seeds_text(results) -> str:

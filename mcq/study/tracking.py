@@ -169,7 +169,7 @@ class StudyTracking:
         seeds = attrs.get(SEEDS_ATTR) or []
         metrics = [Metric("seeds_done", float(len(seeds)), ts, 0)]
         for r in seeds:
-            for name, v in (("episodes_to_solve", r["value"]), ("solved", r["solved"])):
+            for name, v in ((self.defn.objective.metric, r["value"]), ("solved", r["solved"])):
                 metrics.append(Metric(f"seed_{name}", float(v), ts, int(r["seed"])))
             for name in ("max_win_streak", "train_seconds"):
                 metrics.append(Metric(f"seed_{name}", float(r[name]), ts, int(r["seed"])))
