@@ -23,6 +23,7 @@ import re
 import time
 
 from mcq.settings import Settings, TrackingSettings
+from mcq.store import faults, open_store
 from mcq.study.definition import DEFINITION_KEYS, StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
 from mcq.tracking import RunTracker, run_tags
@@ -53,13 +54,12 @@ class _ReopenedRun(RunTracker):
     """:class:`RunTracker`'s lifecycle (FINISHED, KILLED on Ctrl-C, FAILED) for a parent run that exists."""
 
     def __init__(self, tracking: TrackingSettings, run_id: str):
-        from mlflow.tracking import MlflowClient
-
-        self.client = MlflowClient(tracking_uri=tracking.uri)
+        self.client = open_store(tracking.uri)  # its bounded waits and one-line faults, as every run's
         self.uri, self.figures, self.timings = tracking.uri, False, {}
-        self.run = self.client.get_run(run_id)
         self.run_id = run_id
-        self.client.update_run(run_id, status="RUNNING")
+        with faults(self.uri):
+            self.run = self.client.get_run(run_id)
+            self.client.update_run(run_id, status="RUNNING")
 
 
 class StudyTracking:
@@ -123,6 +123,10 @@ class StudyTracking:
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
+        with faults(self.tracking.uri, self.parent_id):
+            return self._sync()
+
+    def _sync(self) -> int:
         from optuna.trial import TrialState
 
         have = self._children()
@@ -181,6 +185,10 @@ class StudyTracking:
 
     def finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's figures."""
+        with faults(self.tracking.uri, self.parent_id):
+            self._finish(table, baseline, wall, ran, figures)
+
+    def _finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
         import matplotlib.pyplot as plt
         from mlflow.entities import RunTag
 
