@@ -47,8 +47,9 @@ def validate(cfg) -> StudyCommand:
     from mcq.study.catalog import check_study_file
     from mcq.study.definition import DEFINITION_KEYS, parse_definition
     from mcq.study.options import OPTION_KEYS, parse_options
-    from mcq.study.storage import resolve_url
+    from mcq.study.storage import experimental_once, resolve_url
 
+    experimental_once()  # before the sampler and pruner are built
     if isinstance(cfg, DictConfig):
         cfg = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     cfg = {k: v for k, v in cfg.items() if k != "hydra"}

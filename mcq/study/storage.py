@@ -21,7 +21,15 @@ from pathlib import Path
 
 from mcq.settings import ConfigError
 
-__all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "shown_url", "sqlite_path"]
+__all__ = [
+    "DEFAULT_STORAGE",
+    "StorageDown",
+    "resolve_url",
+    "open_storage",
+    "experimental_once",
+    "shown_url",
+    "sqlite_path",
+]
 
 DEFAULT_STORAGE = "sqlite:///studies/storage/optuna.db"
 """Relative to the launch folder, like MLflow's default ``sqlite:///mlflow.db``."""
@@ -127,11 +135,42 @@ def _retry_once():
     return RetryOnce()
 
 
+def experimental_once() -> None:
+    """Show each of Optuna's ExperimentalWarnings once per process (a hook on ``warnings.showwarning``).
+
+    The study needs experimental features that Optuna offers no other way to: the heartbeat
+    (``heartbeat_interval``, ``fail_stale_trials``, ``RetryHeartbeatStaleTrialCallback``, whose
+    predecessor is deprecated), the WilcoxonPruner, and the matplotlib figures (the plotly ones
+    need plotly and kaleido). Python's own "once" cannot hold: it forgets what it showed
+    whenever the warning filters change, which ``study.optimize`` does before every trial
+    (a ``catch_warnings`` around its own ``fail_stale_trials``), and Hydra's checks and the
+    worker build a sampler, pruner and storage more than once per process.
+    """
+    import warnings
+
+    from optuna.exceptions import ExperimentalWarning
+
+    show = warnings.showwarning
+    if getattr(show, "shown", None) is not None:
+        return
+
+    def once(message, category, *args, **kwargs):
+        if issubclass(category, ExperimentalWarning):
+            if str(message) in once.shown:
+                return
+            once.shown.add(str(message))
+        show(message, category, *args, **kwargs)
+
+    once.shown = set()
+    warnings.showwarning = once
+
+
 def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
     """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
     import optuna
     from sqlalchemy.exc import SQLAlchemyError
 
+    experimental_once()
     _check_reachable(url)
     for attempt in range(5):
         try:
