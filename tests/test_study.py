@@ -11,8 +11,7 @@ import optuna
 import pytest
 from test_study_support import children, load, parsed, states, study_args
 
-from mcq.study.catalog import study_names
-from mcq.study.command import main
+from mcq.study.command import main, study_names
 
 _parsed = parsed
 
@@ -321,7 +320,7 @@ def test_an_unwritable_sqlite_storage_is_one_line_exit_1(tmp_path, capsys):
 def test_a_broken_study_file_breaks_only_its_own_study(tmp_path, monkeypatch, capsys):
     import shutil
 
-    import mcq.study.catalog as catalog
+    import mcq.study.command as catalog
 
     folder = tmp_path / "studies"
     folder.mkdir()

@@ -3,8 +3,20 @@
 A Hydra app on the shared entry path (:mod:`mcq.entry`), like ``python -m mcq``: Hydra
 composes ``conf/study_config.yaml``, the run's own config groups (so ``modality=fm3``,
 ``agent.gamma=0.99`` or ``run.max_episodes=2000`` mean what they mean for ``python -m mcq``)
-plus a study definition from ``studies/`` under ``study`` (:mod:`mcq.study.catalog`). A
-study is one long job in the launch folder; ``--help`` is the config's help template.
+plus a study definition from ``studies/`` under ``study``. A study is one long job in the
+launch folder; ``--help`` is the config's help template.
+
+The definitions live in ``studies/``, beside ``conf/`` rather than in it, because a
+definition is an experiment, not a building block of a run; registering each file in
+Hydra's ConfigStore as an option of the group ``study`` lets ``study=<name>`` select one and
+``study.<key>=...`` override any of its keys like any other config value (the file's name
+is recorded as ``study.definition``). A file that does not parse is registered empty and
+remembered with its error, so that only the study it defines fails (naming the file and
+line) while the others and ``--help`` (which marks it broken) still work.
+
+The options of one invocation (:class:`StudyOptions`: storage, workers, ...) change nothing a
+trial measures, so a study can be resumed with other options (more workers, another
+machine) and stay one study; their defaults live in ``conf/study_config.yaml`` only.
 
 Everything is checked before anything is created; bad input prints one line naming the
 key, the value and what is allowed. Exit codes: 0 done, 1 the storage is down or the study
@@ -15,14 +27,94 @@ re-run the same command to resume).
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
-from mcq.entry import App, fail, run
+from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
 from mcq.settings import ConfigError, Settings
+from mcq.study.typed import build, rule
 
-__all__ = ["APP", "StudyCommand", "main", "validate"]
+__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "StudyOptions", "main", "validate", "study_names"]
 
 EXIT_STORAGE_DOWN = 1
+
+
+STUDIES_DIR = CONF_DIR.parent / "studies"
+BROKEN: dict[str, str] = {}
+"""{name: the one-line reason its file does not parse}, as last registered."""
+
+
+def study_names(folder: Path | None = None) -> list[str]:
+    return sorted(p.stem for p in (folder or STUDIES_DIR).glob("*.yaml"))
+
+
+def _load(path: Path):
+    """The file as an OmegaConf mapping, or the one-line reason it is not one."""
+    import yaml
+    from omegaconf import DictConfig, OmegaConf
+
+    try:
+        node = OmegaConf.load(path)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        return f"{where}: {getattr(exc, 'problem', None) or 'not valid YAML'}"
+    except Exception as exc:  # OmegaConf's own refusals (e.g. an interpolation it cannot parse)
+        return f"{path}: {str(exc).splitlines()[0]}"
+    return node if isinstance(node, DictConfig) else f"{path}:1: a study file is a mapping of keys"
+
+
+def register_studies(folder: Path | None = None) -> None:
+    """Store every ``<folder>/<name>.yaml`` as ``study/<name>``; a broken one empty, its error in :data:`BROKEN`."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.repo.pop("study", None)  # a file removed since the last registration is no study any more
+    BROKEN.clear()
+    folder = folder or STUDIES_DIR
+    for name in study_names(folder):
+        node = _load(folder / f"{name}.yaml")
+        if isinstance(node, str):
+            BROKEN[name], node = node, {}
+        node["definition"] = name
+        cs.store(group="study", name=name, node=node)
+    OPTION_NOTES["study"] = {name: f"broken: {error}" for name, error in BROKEN.items()}
+
+
+def check_study_file(name: str) -> None:
+    """Raise the one-line error of the chosen study when its file is broken."""
+    if name in BROKEN:
+        raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    name: str | None = rule("a non-empty name, or null for <definition>-<modality>", lambda v: bool(v.strip()))
+    storage: str | None = rule("a SQLAlchemy URL, or null for the embedded SQLite file", lambda v: bool(v))
+    workers: int = rule("an integer >= 1 (worker processes on this machine)", lambda v: v >= 1)
+    heartbeat_seconds: int = rule("an integer >= 1", lambda v: v >= 1)
+    """A running trial records a heartbeat this often (Optuna's ``heartbeat_interval``)."""
+    grace_seconds: int = rule("an integer >= 2", lambda v: v >= 2)
+    """A running trial silent this long is failed and re-run (Optuna's ``grace_period``)."""
+    evaluate_baseline: bool = rule("true, false")
+    compare: tuple[str, ...] = rule("modality labels, each once: [fm0,fm1]", lambda v: len(set(v)) == len(v))
+
+
+OPTION_KEYS = tuple(StudyOptions.__dataclass_fields__)
+
+
+def parse_options(raw: dict) -> StudyOptions:
+    options = build(StudyOptions, {k: raw[k] for k in OPTION_KEYS if k in raw}, "study")
+    if options.grace_seconds <= options.heartbeat_seconds:
+        from mcq.settings import ConfigError
+
+        raise ConfigError(
+            "study.grace_seconds",
+            options.grace_seconds,
+            f"allowed: more than study.heartbeat_seconds={options.heartbeat_seconds}",
+        )
+    return options
 
 
 class StudyCommand(NamedTuple):
@@ -35,7 +127,7 @@ class StudyCommand(NamedTuple):
     defn: Any
     """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
     options: Any
-    """The :class:`~mcq.study.options.StudyOptions`: how this invocation runs it."""
+    """The :class:`StudyOptions`: how this invocation runs it."""
     settings: Settings
 
 
@@ -44,9 +136,7 @@ def validate(cfg) -> StudyCommand:
     from omegaconf import DictConfig, OmegaConf
 
     from mcq.settings import settings_from_dict
-    from mcq.study.catalog import check_study_file
     from mcq.study.definition import DEFINITION_KEYS, parse_definition
-    from mcq.study.options import OPTION_KEYS, parse_options
     from mcq.study.storage import experimental_once, resolve_url
 
     experimental_once()  # before the sampler and pruner are built
@@ -84,18 +174,12 @@ def _job(command: StudyCommand) -> int:
         return fail(APP.prog, exc)
 
 
-def _register() -> None:
-    from mcq.study.catalog import register_studies
-
-    register_studies()
-
-
 APP = App(
     prog="mcq.study",
     config_name="study_config",
     validate=validate,
     job=_job,
-    register=_register,
+    register=register_studies,
     one_job="a study command runs one study (loop over modalities in the shell)",
 )
 

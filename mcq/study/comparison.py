@@ -9,9 +9,9 @@ from the studies in the storage.
 from __future__ import annotations
 
 from mcq.settings import ConfigError
+from mcq.study.command import StudyOptions
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import SEEDS_ATTR
-from mcq.study.options import StudyOptions
 from mcq.study.summary import best_trial, fmt, state_counts
 
 __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure", "compare_studies"]
@@ -19,7 +19,7 @@ __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure"
 
 class ModalityBest:
     def __init__(self, modality: str, study, defn: StudyDefinition):
-        from mcq.study.baseline import latest_baseline
+        from mcq.study.objective import latest_baseline
 
         self.modality = modality
         self.study = study

@@ -4,28 +4,46 @@ The question a study answers is "how many episodes does this modality need", so 
 score is ``episodes_to_solve`` itself (``episodes_to_robust_solve`` asks the same of greedy
 evaluations; ``final_eval_success`` how good the policy is after the whole budget); a seed
 that never solves counts ``run.max_episodes`` plus a stated penalty, so that it ranks below
-every seed that solved. Each seed is one step for the
-pruner: after it the trial reports the running statistic (step = seeds done), or, for the
-Wilcoxon pruner, which pairs trials seed by seed, that seed's own value (step = the seed).
+every seed that solved. Each seed is one step for the pruner: after it the trial reports
+the running statistic (step = seeds done), or, for the Wilcoxon pruner, which pairs trials
+seed by seed, that seed's own value (step = the seed).
 The seeds' outcomes are stored on the trial (user attribute ``seeds``) as they finish, so a
 pruned or failed trial keeps what it measured.
+
+The paper compared modalities under one shared parameter set: its fixed parameters
+(:class:`Baseline`) are scored the same way on the same seeds, and the table at the end of a
+study sets the best parameters next to them, so the gain from tuning is read off directly.
+The result is stored in the Optuna study (keyed by the configuration it measured), so
+resuming or re-printing a study does not train it again.
 
 Training goes through :func:`mcq.training.train` (whichever engine it picks); no MLflow here.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import socket
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from mcq.metrics import result_eval_metrics, summary_metrics
-from mcq.settings import settings_from_dict
-from mcq.study.definition import StudyDefinition
+from mcq.settings import Settings, settings_from_dict
+from mcq.study.definition import StudyDefinition, baseline_config
 
-__all__ = ["SeedResult", "aggregate", "evaluate", "TrialObjective", "SEEDS_ATTR", "ERROR_ATTR"]
+__all__ = [
+    "SeedResult",
+    "aggregate",
+    "evaluate",
+    "TrialObjective",
+    "SEEDS_ATTR",
+    "ERROR_ATTR",
+    "Baseline",
+    "latest_baseline",
+    "evaluate_baseline",
+]
 
 SEEDS_ATTR = "seeds"
 """Trial user attribute: the finished seeds' results, a list of :class:`SeedResult` dicts."""
@@ -52,17 +70,22 @@ def aggregate(values, statistic: str) -> float:
     return float(np.median(values) if statistic == "median" else np.mean(values))
 
 
-def run_seed(cfg: dict, seed: int, defn: StudyDefinition) -> SeedResult:
-    """Train once on ``seed``; recording switched off since nothing here looks at it, and the
-    greedy evaluations too unless the metric scores them (they leave training bit-identical,
-    and cost about half as much as the training itself)."""
+def trial_settings(cfg: dict, defn: StudyDefinition) -> Settings:
+    """A trial's config, checked once for all its seeds (a check through OmegaConf costs ~50 ms,
+    as much as a seed's training); recording is switched off since nothing here looks at it,
+    and the greedy evaluations too unless the metric scores them (they leave training
+    bit-identical, and cost about half as much as the training itself)."""
+    run = dict(cfg["run"], record_every=max(1, int(cfg["run"].get("max_episodes", 1))), snapshot_episodes=[])
+    evaluation = dict(cfg.get("eval") or {}, **({} if defn.objective.evaluates else {"every": 0}))
+    return settings_from_dict({**cfg, "run": run, "eval": evaluation})
+
+
+def run_seed(settings: Settings, seed: int, defn: StudyDefinition) -> SeedResult:
+    """Train once on ``seed``: its score by the study's metric."""
     from mcq.training import train
 
     metric = defn.objective.metric
-    run = dict(cfg["run"])
-    run.update(seed=seed, record_every=max(1, int(run.get("max_episodes", 1))), snapshot_episodes=[])
-    evaluation = dict(cfg.get("eval") or {}, **({} if defn.objective.evaluates else {"every": 0}))
-    settings = settings_from_dict({**cfg, "run": run, "eval": evaluation})
+    settings = replace(settings, run=replace(settings.run, seed=seed))
     result = train(settings)
     summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
     if defn.objective.evaluates:
@@ -76,9 +99,10 @@ def run_seed(cfg: dict, seed: int, defn: StudyDefinition) -> SeedResult:
 
 def evaluate(cfg: dict, defn: StudyDefinition, after_seed=None) -> tuple[float, list[SeedResult]]:
     """Train ``cfg`` on every seed of the study; ``after_seed(results)`` may raise to stop."""
+    settings = trial_settings(cfg, defn)
     results: list[SeedResult] = []
     for seed in defn.seeds:
-        results.append(run_seed(cfg, seed, defn))
+        results.append(run_seed(settings, seed, defn))
         if after_seed is not None:
             after_seed(results)
     return aggregate([r.value for r in results], defn.objective.statistic), results
@@ -131,3 +155,50 @@ class TrialObjective:
         except Exception as exc:
             trial.set_user_attr(ERROR_ATTR, f"{type(exc).__name__}: {exc}"[:2000])
             raise
+
+
+LATEST_ATTR = "mcq.baseline"
+"""Study user attribute naming the attribute of the baseline its last invocation used."""
+
+
+@dataclass(frozen=True)
+class Baseline:
+    value: float
+    seeds: list
+    """Per-seed results (``SeedResult`` as dicts)."""
+    values: dict
+    """The tuned keys' values in the paper configuration."""
+
+    def to_attr(self) -> dict:
+        return {"value": self.value, "seeds": self.seeds, "values": self.values}
+
+
+def _attr(defn: StudyDefinition, run_cfg: dict) -> str:
+    cfg = baseline_config(defn, run_cfg)
+    payload = {
+        "cfg": {k: v for k, v in cfg.items() if k != "tracking"},
+        "seeds": list(defn.seeds),
+        "objective": [defn.objective.statistic, defn.objective.unsolved_penalty],
+        **({"metric": defn.objective.metric} if defn.objective.evaluates else {}),  # keys of old studies kept
+    }
+    return "baseline." + hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def latest_baseline(study) -> Baseline | None:
+    """The baseline the study's last invocation evaluated (what a comparison shows)."""
+    d = study.user_attrs.get(study.user_attrs.get(LATEST_ATTR) or "")
+    return Baseline(**d) if d else None
+
+
+def evaluate_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline:
+    """The stored baseline, or train it now and store it."""
+    key = _attr(defn, run_cfg)
+    found = study.user_attrs.get(key)
+    if found is None:
+        cfg = baseline_config(defn, run_cfg)
+        value, results = evaluate(cfg, defn)
+        found = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg)).to_attr()
+        study.set_user_attr(key, found)
+    if study.user_attrs.get(LATEST_ATTR) != key:
+        study.set_user_attr(LATEST_ATTR, key)
+    return Baseline(**found)

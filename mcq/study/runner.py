@@ -17,8 +17,8 @@ from contextlib import ExitStack
 from datetime import datetime
 
 from mcq.settings import ConfigError, Settings
+from mcq.study.command import StudyOptions
 from mcq.study.definition import StudyDefinition, study_name
-from mcq.study.options import StudyOptions
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
@@ -135,7 +135,7 @@ def run_study(
     """The whole invocation; returns the command's exit code."""
     import optuna
 
-    from mcq.study.baseline import evaluate_baseline
+    from mcq.study.objective import evaluate_baseline
     from mcq.study.storage import open_storage, resolve_url, shown_url
     from mcq.study.summary import summary_table
     from mcq.study.worker import WorkerJob, counted, run_workers
