@@ -52,6 +52,10 @@ def test_tuned_space_searches_beyond_the_paper_and_maps_values_into_the_config()
     assert cfg["agent"]["epsilon_decay"] == pytest.approx(0.999) and cfg["agent"]["gamma"] == pytest.approx(0.99)
     assert cfg["agent"]["q_init"] == [0.0, 4.0] and cfg["discretizer"]["bins"] == 12
     assert run_cfg["agent"]["q_init"] == [0.0, 2.0]  # the base config is not touched
+    # a trial's settings, set on the checked base, are those of its config checked anew
+    from mcq.study.objective import trial_settings
+
+    assert defn.space.settings(trial_settings(run_cfg, defn), values) == trial_settings(cfg, defn)
 
 
 def test_paper_grid_is_a_full_grid_without_pruning():

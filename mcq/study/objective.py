@@ -71,8 +71,9 @@ def aggregate(values, statistic: str) -> float:
 
 
 def trial_settings(cfg: dict, defn: StudyDefinition) -> Settings:
-    """A trial's config, checked once for all its seeds (a check through OmegaConf costs ~50 ms,
-    as much as a seed's training); recording is switched off since nothing here looks at it,
+    """A config as trials train it, checked once (a check through OmegaConf costs ~40 ms, as
+    much as a seed's training: trials change it by :meth:`SearchSpace.settings`, seeds by
+    ``dataclasses.replace``); recording is switched off since nothing here looks at it,
     and the greedy evaluations too unless the metric scores them (they leave training
     bit-identical, and cost about half as much as the training itself)."""
     run = dict(cfg["run"], record_every=max(1, int(cfg["run"].get("max_episodes", 1))), snapshot_episodes=[])
@@ -97,9 +98,8 @@ def run_seed(settings: Settings, seed: int, defn: StudyDefinition) -> SeedResult
     )
 
 
-def evaluate(cfg: dict, defn: StudyDefinition, after_seed=None) -> tuple[float, list[SeedResult]]:
-    """Train ``cfg`` on every seed of the study; ``after_seed(results)`` may raise to stop."""
-    settings = trial_settings(cfg, defn)
+def evaluate(settings: Settings, defn: StudyDefinition, after_seed=None) -> tuple[float, list[SeedResult]]:
+    """Train ``settings`` on every seed of the study; ``after_seed(results)`` may raise to stop."""
     results: list[SeedResult] = []
     for seed in defn.seeds:
         results.append(run_seed(settings, seed, defn))
@@ -112,7 +112,8 @@ class TrialObjective:
     """The Optuna objective of a study; remembers the trial it runs (see :mod:`mcq.study.worker`)."""
 
     def __init__(self, defn: StudyDefinition, run_cfg: dict, storage, per_seed_steps: bool):
-        self.defn, self.run_cfg, self.storage, self.per_seed_steps = defn, run_cfg, storage, per_seed_steps
+        self.defn, self.storage, self.per_seed_steps = defn, storage, per_seed_steps
+        self.base = trial_settings(run_cfg, defn)
         self.trial_id: int | None = None
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
 
@@ -131,7 +132,7 @@ class TrialObjective:
             for inherited in (SEEDS_ATTR, ERROR_ATTR):  # a re-run trial starts with its original's attributes
                 if trial.user_attrs.get(inherited) is not None:
                     trial.set_user_attr(inherited, None)
-            cfg = defn.space.apply(self.run_cfg, defn.space.suggest(trial))
+            values = defn.space.suggest(trial)
 
             def after_seed(results: list[SeedResult]) -> None:
                 trial.set_user_attr(SEEDS_ATTR, [r.to_attr() for r in results])
@@ -143,7 +144,7 @@ class TrialObjective:
                 if len(results) < len(defn.seeds) and trial.should_prune():
                     raise optuna.TrialPruned(f"pruned after {len(results)} of {len(defn.seeds)} seeds")
 
-            value, _ = evaluate(cfg, defn, after_seed)
+            value, _ = evaluate(defn.space.settings(self.base, values), defn, after_seed)
             return value
         except optuna.TrialPruned:
             raise
@@ -196,7 +197,7 @@ def evaluate_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline:
     found = study.user_attrs.get(key)
     if found is None:
         cfg = baseline_config(defn, run_cfg)
-        value, results = evaluate(cfg, defn)
+        value, results = evaluate(trial_settings(cfg, defn), defn)
         found = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg)).to_attr()
         study.set_user_attr(key, found)
     if study.user_attrs.get(LATEST_ATTR) != key:

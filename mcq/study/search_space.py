@@ -15,10 +15,11 @@ behaviour changes most; the Optuna parameter is then named ``1-<key>``.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from enum import Enum
 from typing import Any, Literal
 
-from mcq.settings import ConfigError, settings_from_dict
+from mcq.settings import ConfigError, Settings, settings_from_dict
 from mcq.study.typed import build, rule
 
 __all__ = ["Param", "SearchSpace", "parse_space"]
@@ -101,6 +102,29 @@ class SearchSpace:
                 else:
                     node[last] = [values[p.label] if i == p.index else v for i, v in enumerate(node[last])]
         return out
+
+    def settings(self, base: Settings, values: dict[str, Any]) -> Settings:
+        """``base`` with each labelled value set, checked by each section's own rules.
+
+        ``dataclasses.replace`` runs every ``__post_init__`` (a section's ranges, then the
+        rules across sections), as composing the config again would, for a tenth of the cost
+        of a check through OmegaConf (~40 ms, as much as training a seed). A section gets all
+        its new values at once, so no rule sees it half changed.
+        """
+        changes: dict[str, dict[str, Any]] = {}
+        for p in self.params:
+            if p.label in values:
+                section, _, leaf = p.key.rpartition(".")
+                fields = changes.setdefault(section, {})
+                old = fields.get(leaf, getattr(getattr(base, section) if section else base, leaf))
+                value = values[p.label]
+                if p.index is not None:
+                    value = tuple(value if i == p.index else v for i, v in enumerate(old))
+                elif isinstance(old, (Enum, float)):
+                    value = type(old)(value)  # what OmegaConf would make of it
+                fields[leaf] = value
+        top = changes.pop("", {})
+        return replace(base, **{k: replace(getattr(base, k), **v) for k, v in changes.items()}, **top)
 
     def current(self, cfg: dict) -> dict[str, Any]:
         """The values ``cfg`` has for the tuned keys (the paper's, for the baseline)."""
