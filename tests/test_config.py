@@ -135,6 +135,7 @@ def test_the_help_says_what_the_command_does_its_groups_and_keys(capsys):
     assert "Trains one tabular Q-learning agent" in out and "powered by Hydra" not in out
     assert "modality: fm0, fm1, fm2, fm3, fm4, fm4_paper" in out and "experiment: exp1" in out
     assert "alpha: 0.1" in out and "engine: fast" in out
+    assert "schema:" not in out and "report:" not in out  # internal groups are not offered
 
 
 def test_the_report_help_and_a_quote_in_a_filter_value(tmp_path, monkeypatch, capsys):

@@ -339,6 +339,7 @@ def test_a_broken_study_file_breaks_only_its_own_study(tmp_path, monkeypatch, ca
     )
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "study: broken (broken: " in out and ", tuned" in out
+    assert "study: broken (broken: " in out and ", tuned" in out and "Runs, or resumes, the Optuna study" in out
+    assert "modality: fm0, fm1" in out and "workers: 1" in out and "schema:" not in out
     run_cfg, raw, defn, options, settings = parsed("study=tuned")
     assert defn.definition == "tuned"
