@@ -25,7 +25,9 @@ def _compose_with_hydra(name, *overrides):
     from omegaconf import OmegaConf
 
     from mcq.cli import CONF_DIR
+    from mcq.settings import register_configs
 
+    register_configs()  # the schema and the modality presets (a test process may not have run a command yet)
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"+experiment={name}", *overrides], return_hydra_config=True)
