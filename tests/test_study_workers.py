@@ -62,7 +62,10 @@ def start_two_at_once(tmp_path, args):
         for p in procs:
             signal_group(p, signal.SIGKILL)
     logs = [(tmp_path / f"cmd{i}.log").read_text() for i in range(2)]
-    assert codes == [0, 0], logs
+    # the logs' own lines, not a list's repr (which pytest cuts short), say why a command failed
+    assert codes == [0, 0], "\n".join(
+        f"--- command {i}, exit {c}:\n{log[-3000:]}" for i, (c, log) in enumerate(zip(codes, logs))
+    )
     return logs
 
 
