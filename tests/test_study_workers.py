@@ -62,7 +62,10 @@ def start_two_at_once(tmp_path, args):
         for p in procs:
             signal_group(p, signal.SIGKILL)
     logs = [(tmp_path / f"cmd{i}.log").read_text() for i in range(2)]
-    assert codes == [0, 0], logs
+    # the logs' own lines, not a list's repr (which pytest cuts short), say why a command failed
+    assert codes == [0, 0], "\n".join(
+        f"--- command {i}, exit {c}:\n{log[-3000:]}" for i, (c, log) in enumerate(zip(codes, logs))
+    )
     return logs
 
 
@@ -205,7 +208,7 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
             proc,
         )
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 130, (tmp_path / "second.log").read_text()
+        assert proc.wait(timeout=60) == 143, (tmp_path / "second.log").read_text()
     finally:
         signal_group(proc, signal.SIGKILL)
     # (a signal that lands while a worker asks or tells may leave that trial RUNNING: it goes stale)

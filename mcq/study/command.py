@@ -1,51 +1,150 @@
 """``python -m mcq.study study=<name> modality=<fm> [overrides]``: run, resume or compare studies.
 
-Hydra composes ``conf/study_config.yaml``: the run's own config groups (so ``modality=fm3``,
+A Hydra app on the shared entry path (:mod:`mcq.entry`), like ``python -m mcq``: Hydra
+composes ``conf/study_config.yaml``, the run's own config groups (so ``modality=fm3``,
 ``agent.gamma=0.99`` or ``run.max_episodes=2000`` mean what they mean for ``python -m mcq``)
-plus a study definition from ``studies/`` under ``study``. Hydra's compose API is used, not
-``@hydra.main``: a study is one long job that needs no output folder.
+plus a study definition from ``studies/`` under ``study``. A study is one long job in the
+launch folder; ``--help`` is the config's help template.
 
-This module is only the command line: everything is checked before anything is created, bad
-input prints one line naming the key, the value and what is allowed. Exit codes: 0 done,
-1 the storage is down or the study fell short of ``n_trials``, 2 bad input, 130 interrupted
-(finished trials kept; re-run the same command to resume).
+The definitions live in ``studies/``, beside ``conf/`` rather than in it, because a
+definition is an experiment, not a building block of a run; registering each file in
+Hydra's ConfigStore as an option of the group ``study`` lets ``study=<name>`` select one and
+``study.<key>=...`` override any of its keys like any other config value (the file's name
+is recorded as ``study.definition``). A file that does not parse is registered empty and
+remembered with its error, so that only the study it defines fails (naming the file and
+line) while the others and ``--help`` (which marks it broken) still work.
+
+The options of one invocation (:class:`StudyOptions`: storage, workers, ...) change nothing a
+trial measures, so a study can be resumed with other options (more workers, another
+machine) and stay one study; their defaults live in ``conf/study_config.yaml`` only.
+
+Everything is checked before anything is created; bad input prints one line naming the
+key, the value and what is allowed. Exit codes: 0 done, 1 the storage is down or the study
+fell short of ``n_trials``, 2 bad input, 130 Ctrl-C and 143 SIGTERM (finished trials kept;
+re-run the same command to resume).
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
 
-from mcq.cli import CONF_DIR, EXIT_BAD_INPUT
-from mcq.settings import ConfigError
+from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
+from mcq.settings import ConfigError, Settings
+from mcq.study.typed import build, rule
 
-__all__ = ["main", "parse_config", "compose_study"]
+__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "StudyOptions", "main", "validate", "study_names"]
 
-CONFIG_NAME = "study_config"
 EXIT_STORAGE_DOWN = 1
-EXIT_INTERRUPTED = 130
-
-USAGE = """usage: python -m mcq.study [study=<name>] [modality=<fm>] [key=value ...]
-
-Runs (or resumes) the Optuna study <name> (a file in studies/) for one modality, then prints
-its best parameters next to the paper's. Any run-config key can be overridden; study.<key>
-overrides the definition (study.n_trials=200, study.space.agent.alpha.high=0.5,
-study.sampler._target_=random) and the options: study.workers=N,
-study.storage=<SQLAlchemy URL>, study.name=<name>, study.evaluate_baseline=false,
-study.compare=[fm0,fm1,...] (compare those modalities' studies of this definition instead).
-
-studies: {studies}
-"""
 
 
-def parse_config(cfg: dict):
-    """Split and validate a composed study config: (run config, raw study, definition, options, settings)."""
+STUDIES_DIR = CONF_DIR.parent / "studies"
+BROKEN: dict[str, str] = {}
+"""{name: the one-line reason its file does not parse}, as last registered."""
+
+
+def study_names(folder: Path | None = None) -> list[str]:
+    return sorted(p.stem for p in (folder or STUDIES_DIR).glob("*.yaml"))
+
+
+def _load(path: Path):
+    """The file as an OmegaConf mapping, or the one-line reason it is not one."""
+    import yaml
+    from omegaconf import DictConfig, OmegaConf
+
+    try:
+        node = OmegaConf.load(path)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        return f"{where}: {getattr(exc, 'problem', None) or 'not valid YAML'}"
+    except Exception as exc:  # OmegaConf's own refusals (e.g. an interpolation it cannot parse)
+        return f"{path}: {str(exc).splitlines()[0]}"
+    return node if isinstance(node, DictConfig) else f"{path}:1: a study file is a mapping of keys"
+
+
+def register_studies(folder: Path | None = None) -> None:
+    """Store every ``<folder>/<name>.yaml`` as ``study/<name>``; a broken one empty, its error in :data:`BROKEN`."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.repo.pop("study", None)  # a file removed since the last registration is no study any more
+    BROKEN.clear()
+    folder = folder or STUDIES_DIR
+    for name in study_names(folder):
+        node = _load(folder / f"{name}.yaml")
+        if isinstance(node, str):
+            BROKEN[name], node = node, {}
+        node["definition"] = name
+        cs.store(group="study", name=name, node=node)
+    OPTION_NOTES["study"] = {name: f"broken: {error}" for name, error in BROKEN.items()}
+
+
+def check_study_file(name: str) -> None:
+    """Raise the one-line error of the chosen study when its file is broken."""
+    if name in BROKEN:
+        raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    name: str | None = rule("a non-empty name, or null for <definition>-<modality>", lambda v: bool(v.strip()))
+    storage: str | None = rule("a SQLAlchemy URL, or null for the embedded SQLite file", lambda v: bool(v))
+    workers: int = rule("an integer >= 1 (worker processes on this machine)", lambda v: v >= 1)
+    heartbeat_seconds: int = rule("an integer >= 1", lambda v: v >= 1)
+    """A running trial records a heartbeat this often (Optuna's ``heartbeat_interval``)."""
+    grace_seconds: int = rule("an integer >= 2", lambda v: v >= 2)
+    """A running trial silent this long is failed and re-run (Optuna's ``grace_period``)."""
+    evaluate_baseline: bool = rule("true, false")
+    compare: tuple[str, ...] = rule("modality labels, each once: [fm0,fm1]", lambda v: len(set(v)) == len(v))
+
+
+OPTION_KEYS = tuple(StudyOptions.__dataclass_fields__)
+
+
+def parse_options(raw: dict) -> StudyOptions:
+    options = build(StudyOptions, {k: raw[k] for k in OPTION_KEYS if k in raw}, "study")
+    if options.grace_seconds <= options.heartbeat_seconds:
+        from mcq.settings import ConfigError
+
+        raise ConfigError(
+            "study.grace_seconds",
+            options.grace_seconds,
+            f"allowed: more than study.heartbeat_seconds={options.heartbeat_seconds}",
+        )
+    return options
+
+
+class StudyCommand(NamedTuple):
+    """A composed study command line, checked."""
+
+    run_cfg: dict
+    """The run config every trial starts from."""
+    raw: dict
+    """The ``study`` section as composed (what the parent run logs and the fingerprint hashes)."""
+    defn: Any
+    """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
+    options: Any
+    """The :class:`StudyOptions`: how this invocation runs it."""
+    settings: Settings
+
+
+def validate(cfg) -> StudyCommand:
+    """A composed config (DictConfig or plain dict) as a :class:`StudyCommand`; raises :class:`ConfigError`."""
+    from omegaconf import DictConfig, OmegaConf
+
     from mcq.settings import settings_from_dict
     from mcq.study.definition import DEFINITION_KEYS, parse_definition
-    from mcq.study.options import OPTION_KEYS, parse_options
-    from mcq.study.storage import resolve_url
+    from mcq.study.storage import experimental_once, resolve_url
 
-    cfg = dict(cfg)
+    experimental_once()  # before the sampler and pruner are built
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    cfg = {k: v for k, v in cfg.items() if k != "hydra"}
     raw = cfg.pop("study", None) or {}
+    check_study_file(str(raw.get("definition")))
     allowed = DEFINITION_KEYS + OPTION_KEYS
     for k in raw:
         if k not in allowed:
@@ -54,80 +153,40 @@ def parse_config(cfg: dict):
     options = parse_options(raw)
     defn = parse_definition(raw, cfg)
     resolve_url(options.storage)
-    return cfg, raw, defn, options, settings
+    return StudyCommand(cfg, raw, defn, options, settings)
 
 
-def _chosen_study(overrides: list[str]) -> str:
-    """The study a command line selects (``study=<name>``, else the config's default)."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-    from omegaconf import OmegaConf
-
-    try:
-        parsed = OverridesParser.create().parse_overrides(overrides)
-    except Exception:
-        parsed = []  # check_overrides reports syntax errors in its own words
-    for o, text in zip(parsed, overrides):
-        if o.is_sweep_override():
-            raise ConfigError(
-                o.get_key_element(),
-                text.split("=", 1)[-1],
-                "a study command runs one study; allowed: one value (loop over modalities in the shell)",
-            )
-        if o.key_or_group == "study" and isinstance(o.value(), str):
-            return o.value()
-    defaults = OmegaConf.to_container(OmegaConf.load(CONF_DIR / f"{CONFIG_NAME}.yaml").defaults)
-    return next(d["study"] for d in defaults if isinstance(d, dict) and "study" in d)
-
-
-def compose_study(overrides: list[str]) -> dict:
-    """The composed config of a study command line (checked: raises :class:`ConfigError`)."""
-    from mcq.config_check import check_overrides, compose_config
-    from mcq.study.catalog import check_study_file, register_studies
-
-    broken = register_studies()
-    overrides = [o for o in overrides if not o.startswith("hydra.")]
-    check_study_file(_chosen_study(overrides), broken)
-    check_overrides(CONF_DIR, CONFIG_NAME, overrides, parse_config)
-    return compose_config(CONF_DIR, CONFIG_NAME, overrides)
-
-
-def _help() -> str:
-    from mcq.study.catalog import register_studies, study_names
-
-    broken = register_studies()
-    names = [f"{n} (broken: {broken[n]})" if n in broken else n for n in study_names()]
-    return USAGE.format(studies=", ".join(names))
-
-
-def main(argv: list[str] | None = None) -> int:
+def _job(command: StudyCommand) -> int:
     from mcq.study.storage import StorageDown
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help") for a in argv):
-        print(_help())
-        return 0
-    bad = next((a for a in argv if a.startswith("-")), None)
-    if bad:
-        print(
-            f"mcq.study: error: {bad} is not allowed; allowed: key=value overrides only (see --help)", file=sys.stderr
-        )
-        return EXIT_BAD_INPUT
     try:
-        run_cfg, raw, defn, options, settings = parse_config(compose_study(argv))
-        if options.compare:
+        if command.options.compare:
             from mcq.study.comparison import compare_studies
 
-            compare_studies(defn, options, settings)
+            compare_studies(command.defn, command.options, command.settings)
             return 0
         from mcq.study.runner import run_study
 
-        return run_study(run_cfg, raw, defn, options, settings)
-    except ConfigError as exc:
-        print(f"mcq.study: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return run_study(*command)
     except StorageDown as exc:
-        print(f"mcq.study: error: {exc}", file=sys.stderr)
-        return EXIT_STORAGE_DOWN
-    except KeyboardInterrupt:
-        print("mcq.study: interrupted; finished trials are kept: re-run the same command to resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return fail(APP.prog, exc, EXIT_STORAGE_DOWN)
+    except ConfigError as exc:  # found only once the storage is open (a changed study, no such study)
+        return fail(APP.prog, exc)
+
+
+APP = App(
+    prog="mcq.study",
+    config_name="study_config",
+    validate=validate,
+    job=_job,
+    register=register_studies,
+    one_job="a study command runs one study (loop over modalities in the shell)",
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(APP, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

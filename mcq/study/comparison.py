@@ -9,9 +9,9 @@ from the studies in the storage.
 from __future__ import annotations
 
 from mcq.settings import ConfigError
+from mcq.study.command import StudyOptions
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import SEEDS_ATTR
-from mcq.study.options import StudyOptions
 from mcq.study.summary import best_trial, fmt, state_counts
 
 __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure", "compare_studies"]
@@ -19,7 +19,7 @@ __all__ = ["ModalityBest", "load_bests", "comparison_table", "comparison_figure"
 
 class ModalityBest:
     def __init__(self, modality: str, study, defn: StudyDefinition):
-        from mcq.study.baseline import latest_baseline
+        from mcq.study.objective import latest_baseline
 
         self.modality = modality
         self.study = study
@@ -114,7 +114,7 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
                 [t.number for t in done], np.minimum.accumulate([t.value for t in done]), where="post", label=b.modality
             )
     ax.set_xticks(x, [b.modality for b in bests])
-    ax.set_ylabel(f"{defn.objective.statistic} episodes to solve (dots: seeds)")
+    ax.set_ylabel(f"{defn.objective.statistic} {defn.objective.metric} (dots: seeds)")
     ax.set_title("each modality tuned on its own vs the paper's shared parameters")
     ax.legend()
     hist.set_xlabel("trial")
