@@ -107,9 +107,9 @@ def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = T
     with faults(uri):
         if first:
             _check(uri, target, echo, create)
-        from mlflow.tracking import MlflowClient
+        from mcq.mlflow_client import mlflow_client
 
-        client = MlflowClient(tracking_uri=target)
+        client = mlflow_client(target)  # one per URI and process: building one costs ~25 ms
         if first:
             client.search_experiments(max_results=1)  # a remote store answers only when asked
             end_orphans(client)
