@@ -29,6 +29,7 @@ def tracked_run(
     (the job's values of the keys its sweep varies) is named in the summary line; ``ids``, when
     given, receives the run's ``experiment_id`` (for that closing summary's link).
     """
+    from mcq.gc_pause import release
     from mcq.settings import Settings, settings_from_dict
     from mcq.training import train
 
@@ -37,6 +38,7 @@ def tracked_run(
         if not settings.tracking.enabled:
             started = time.perf_counter()
             result = train(settings, progress)
+            release()  # start-up's imports are done (the first run loaded the kernel)
             progress.close()
             from mcq.metrics import summary_metrics
 
@@ -55,6 +57,7 @@ def tracked_run(
         ) as tracker:
             started = time.perf_counter()
             result = train(settings, progress)
+            release()
             progress.close()
             summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
         if ids is not None:
@@ -159,4 +162,8 @@ APP = App(
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:  # the process's own command: no garbage collection while it imports (mcq.gc_pause)
+        from mcq.gc_pause import hold_for_start_up
+
+        hold_for_start_up()
     return run(APP, argv)

@@ -522,8 +522,10 @@ def _register_sweeper() -> None:
     in an editable install (pkgutil cannot list setuptools' editable namespace path entry)."""
     from hydra.core.plugins import Plugins
     from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
+    from hydra_plugins.mcq_sweeper.forked_launcher import ForkedLauncher
 
     Plugins.instance().register(CachedSweeper)
+    Plugins.instance().register(ForkedLauncher)
 
 
 def settings_from_config(cfg) -> Settings:

@@ -258,7 +258,10 @@ class RunTracker:
             self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
         elif self.figures:
             t0 = time.perf_counter()
-            from mcq.figures import PNG_OPTIONS, run_figures
+            from mcq.gc_pause import held
+
+            with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
+                from mcq.figures import PNG_OPTIONS, run_figures
 
             with tempfile.TemporaryDirectory() as tmp:  # drawn into one folder, logged in one call
                 for fname, fig in run_figures(result).items():
