@@ -1,11 +1,15 @@
-"""Hydra launchers: joblib on this machine's cores (real processes); Slurm via submitit, composed (no cluster here)."""
+"""Hydra launchers: mcq's forked one and joblib on this machine's cores (real processes, real signals);
+Slurm via submitit, composed (no cluster here)."""
 
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from hydra import compose, initialize_config_dir
+from lifecycle_support import LONG_RUN, copy_store, runs, signal_and_wait, start, stop, wait_for
 from mlflow.tracking import MlflowClient
 
 from mcq.entry import CONF_DIR
@@ -22,6 +26,12 @@ def test_joblib_launcher_uses_every_core():
     launcher = _hydra("hydra/launcher=joblib").launcher
     assert launcher._target_ == "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
     assert launcher.n_jobs == -1 and launcher.prefer == "processes"
+
+
+@pytest.mark.parametrize("experiment", ["exp1", "exp2", "exp3"])
+def test_the_experiments_launch_on_the_forked_launcher(experiment):
+    assert _hydra(f"+experiment={experiment}").launcher._target_.endswith("forked_launcher.ForkedLauncher")
+    assert _hydra(f"+experiment={experiment}", "hydra/launcher=basic").launcher._target_.endswith("BasicLauncher")
 
 
 def test_slurm_launcher_composes_onto_submitit():
@@ -52,3 +62,60 @@ def test_joblib_sweep_logs_one_finished_run_per_job(tmp_path):
     assert sorted(r.data.params["run.seed"] for r in runs) == ["0", "1", "2", "3"]
     assert {r.info.status for r in runs} == {"FINISHED"}
     assert all({"episodes.npz", "config.yaml"} <= {a.path for a in client.list_artifacts(r.info.run_id)} for r in runs)
+
+
+def _sweep(cwd, uri, *args):
+    p = subprocess.run(
+        [sys.executable, "-m", "mcq", "-m", *args, "run.max_episodes=40", "tracking.figures=false"]
+        + [f"tracking.uri={uri}"],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env={k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"},
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    client = MlflowClient(uri)
+    found = client.search_runs([client.get_experiment_by_name("mcq").experiment_id])
+    return p, {r.data.params["run.seed"]: r for r in found}
+
+
+@pytest.mark.slow
+def test_a_forked_sweep_logs_what_the_basic_launcher_logs(tmp_path, mlflow_template):
+    seeds = "run.seed=range(0,5)"
+    uris = {k: f"sqlite:///{copy_store(mlflow_template, tmp_path / k)}" for k in ("basic", "forked")}
+    _, basic = _sweep(tmp_path / "basic", uris["basic"], seeds, "hydra/launcher=basic")
+    p, forked = _sweep(tmp_path / "forked", uris["forked"], seeds, "hydra/launcher=forked")
+    assert sorted(forked) == ["0", "1", "2", "3", "4"] and {r.info.status for r in forked.values()} == {"FINISHED"}
+    assert len({r.data.tags["mcq.pid"] for r in forked.values()}) == 3  # the launching process and two workers
+
+    def untimed(run):
+        return {k: v for k, v in run.data.metrics.items() if not k.endswith(("seconds", "per_second"))}
+
+    assert all(untimed(run) == untimed(forked[seed]) for seed, run in basic.items())
+    assert "sweep of 5 jobs" in p.stdout and "5 FINISHED, 0 FAILED, 0 KILLED" in p.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("to_group", [True, False], ids=["ctrl-c to the group", "sigterm to the launcher"])
+def test_a_signal_ends_every_workers_run_killed_and_leaves_no_worker(tmp_path, mlflow_template, to_group):
+    db = copy_store(mlflow_template, tmp_path)
+    proc = start(tmp_path, "-m", "hydra/launcher=forked", *LONG_RUN, "run.max_episodes=5,3000000,3000000")
+    try:
+        wait_for(lambda: sorted(s for _, s in runs(db)) == ["FINISHED", "RUNNING", "RUNNING"], proc=proc)
+        time.sleep(1.0)  # into the kernel's chunks
+        if to_group:
+            _, _, err = signal_and_wait(proc, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGTERM)  # a scheduler's signal reaches the launching process only
+            _, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == (130 if to_group else 143), err
+    assert "Traceback" not in err, err
+    statuses = dict(runs(db))
+    assert sorted(statuses.values()) == ["FINISHED", "KILLED", "KILLED"]
+    killed = [r for r, s in statuses.items() if s == "KILLED"]
+    assert all(r in err for r in killed) and "marked KILLED in MLflow" in err
+    with pytest.raises(ProcessLookupError):  # no worker outlived the launcher
+        os.killpg(proc.pid, 0)

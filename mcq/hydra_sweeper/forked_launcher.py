@@ -254,9 +254,15 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
 
 
 def _picklable(ret: JobReturn) -> JobReturn:
-    """``ret``, its failure replaced by a plain RuntimeError when that does not pickle."""
+    """``ret`` without its two configs, its failure replaced by a plain RuntimeError when that does not pickle.
+
+    The job's callbacks have seen the configs in the worker; the launching process only reads
+    each job's status and value (the sweeper raises a failed job's error), and pickling the
+    two configs cost about as much as the job's tracking.
+    """
     import pickle
 
+    ret.cfg = ret.hydra_cfg = None
     if ret.status == JobStatus.FAILED:
         try:
             pickle.dumps(ret._return_value)
