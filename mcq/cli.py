@@ -46,20 +46,26 @@ def tracked_run(
             summary["wall_seconds"] = time.perf_counter() - started
             _report(result, summary, None, settings, echo, ui_hint, varying)
             return result, summary, None
+        from mcq.figure_worker import FigureWorker
         from mcq.tracking import RunTracker, run_name, run_tags
 
-        with RunTracker(
-            settings.tracking,
-            run_name(settings),
-            settings.to_dict(),
-            run_tags(settings, str(settings.engine)),
-            figures=settings.tracking.figures,
-        ) as tracker:
-            started = time.perf_counter()
-            result = train(settings, progress)
-            release()
-            progress.close()
-            summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
+        # matplotlib imported in a child while this process imports MLflow (mcq.figure_worker)
+        drawer = FigureWorker.start() if settings.tracking.figures else FigureWorker()
+        try:
+            with RunTracker(
+                settings.tracking,
+                run_name(settings),
+                settings.to_dict(),
+                run_tags(settings, str(settings.engine)),
+                figures=settings.tracking.figures,
+            ) as tracker:
+                started = time.perf_counter()
+                result = train(settings, progress)
+                release()
+                progress.close()
+                summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started, drawer=drawer)
+        finally:
+            drawer.close()
         if ids is not None:
             ids["experiment_id"] = tracker.run.info.experiment_id
         _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.run.info.experiment_id)

@@ -209,8 +209,12 @@ class RunTracker:
         with faults(self.uri, self.run_id):
             self.client.log_artifacts(self.run_id, str(local_dir), artifact_path)
 
-    def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
-        """Summary metrics, series, arrays and figures of a finished training run."""
+    def log_result(self, result: RunResult, wall_seconds: float, drawer=None) -> dict[str, float]:
+        """Summary metrics, series, arrays and figures of a finished training run.
+
+        ``drawer``: a :class:`mcq.figure_worker.FigureWorker` started before the tracker, which
+        draws the figures instead of this process.
+        """
         from mlflow.entities import Metric
 
         t0 = time.perf_counter()
@@ -258,14 +262,15 @@ class RunTracker:
             self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
         elif self.figures:
             t0 = time.perf_counter()
-            from mcq.gc_pause import held
-
-            with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
-                from mcq.figures import PNG_OPTIONS, run_figures
-
             with tempfile.TemporaryDirectory() as tmp:  # drawn into one folder, logged in one call
-                for fname, fig in run_figures(result).items():
-                    fig.savefig(Path(tmp, fname), pil_kwargs=PNG_OPTIONS)
+                if drawer is None or not drawer.draw(result, tmp):
+                    from mcq.gc_pause import held
+
+                    with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
+                        from mcq.figures import PNG_OPTIONS, run_figures
+
+                    for fname, fig in run_figures(result).items():
+                        fig.savefig(Path(tmp, fname), pil_kwargs=PNG_OPTIONS)
                 self.log_artifacts(tmp, "figures")
             self.timings["figures"] = time.perf_counter() - t0
         return summary
