@@ -38,11 +38,17 @@ class FigureWorker:
 
     @classmethod
     def start(cls) -> FigureWorker:
-        worker = cls()
+        """A worker where it gains: matplotlib not imported yet, a fork possible, the main thread."""
         if "matplotlib" in sys.modules or not hasattr(os, "fork"):
-            return worker  # nothing to import ahead, or no fork
+            return cls()  # nothing to import ahead, or no fork
         if threading.current_thread() is not threading.main_thread():
-            return worker
+            return cls()
+        return cls.fork()
+
+    @classmethod
+    def fork(cls) -> FigureWorker:
+        """A worker, unconditionally (POSIX)."""
+        worker = cls()
         ctx = multiprocessing.get_context("fork")
         for stream in (sys.stdout, sys.stderr):  # else the child writes this process's buffered lines again
             stream.flush()
