@@ -20,7 +20,13 @@ __all__ = ["main", "tracked_run", "validate", "CONF_DIR", "EXIT_BAD_INPUT"]
 
 
 def tracked_run(
-    cfg, show_progress: bool = True, echo=print, ui_hint: bool = True, varying: str = "", ids: dict | None = None
+    cfg,
+    show_progress: bool = True,
+    echo=print,
+    ui_hint: bool = True,
+    varying: str = "",
+    ids: dict | None = None,
+    draw_ahead: bool = True,
 ):
     """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
@@ -28,6 +34,9 @@ def tracked_run(
     command and the runs link (a multirun prints them once, in its closing summary); ``varying``
     (the job's values of the keys its sweep varies) is named in the summary line; ``ids``, when
     given, receives the run's ``experiment_id`` (for that closing summary's link).
+    ``draw_ahead``: let a forked child import matplotlib and draw the figures
+    (:mod:`mcq.figure_worker`); a sweep's jobs draw in place, in a process whose later jobs
+    (and forked workers) then find matplotlib imported.
     """
     from mcq.gc_pause import release
     from mcq.settings import Settings, settings_from_dict
@@ -50,7 +59,7 @@ def tracked_run(
         from mcq.tracking import RunTracker, run_name, run_tags
 
         # matplotlib imported in a child while this process imports MLflow (mcq.figure_worker)
-        drawer = FigureWorker.start() if settings.tracking.figures else FigureWorker()
+        drawer = FigureWorker.start() if settings.tracking.figures and draw_ahead else FigureWorker()
         try:
             with RunTracker(
                 settings.tracking,
@@ -145,7 +154,9 @@ def _job(settings: Settings) -> dict:
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
     ids: dict = {}
-    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
+    _, summary, run_id = tracked_run(
+        settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids, draw_ahead=not multirun
+    )
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",

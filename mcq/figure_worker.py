@@ -27,6 +27,8 @@ from pathlib import Path
 __all__ = ["FigureWorker"]
 
 _PR_SET_PDEATHSIG = 1
+_started: list[int] = []
+"""Set once a process has started its one worker (a forked child inherits it: its runs draw in place)."""
 
 
 class FigureWorker:
@@ -38,11 +40,13 @@ class FigureWorker:
 
     @classmethod
     def start(cls) -> FigureWorker:
-        """A worker where it gains: matplotlib not imported yet, a fork possible, the main thread."""
-        if "matplotlib" in sys.modules or not hasattr(os, "fork"):
+        """A worker where it gains: the process's first run (later ones import matplotlib here and
+        draw in place), matplotlib not imported yet, a fork possible, the main thread."""
+        if _started or "matplotlib" in sys.modules or not hasattr(os, "fork"):
             return cls()  # nothing to import ahead, or no fork
-        if threading.current_thread() is not threading.main_thread():
-            return cls()
+        if threading.current_thread() is not threading.main_thread() or multiprocessing.current_process().daemon:
+            return cls()  # signals reach the main thread only; a daemonic process may not have children
+        _started.append(os.getpid())
         return cls.fork()
 
     @classmethod
