@@ -37,13 +37,24 @@ def _initialize(conf_dir: Path):
     return initialize_config_dir(config_dir=str(conf_dir), version_base="1.3")
 
 
-def config_groups() -> dict[str, list[str]]:
-    """Each top-level config group with its options, as the initialized Hydra sees them
-    (folders of ``conf/`` and the ConfigStore's groups alike)."""
-    from hydra.core.global_hydra import GlobalHydra
+def group_options(group: str, kind: str = "CONFIG") -> list[str]:
+    """The options of a config group (``kind="GROUP"``: its sub-groups), as the initialized Hydra sees them.
 
-    loader = GlobalHydra.instance().config_loader()
-    return {g: sorted(loader.get_group_options(g)) for g in loader.list_groups("") if g != "hydra"}
+    Read from the loader's own repository: the loader's ``get_group_options`` builds a new
+    repository per call, deep-copying the ConfigStore (0.1-0.2 s each; a command lists its
+    groups for its checks, its errors' hints and its help template, which OmegaConf resolves
+    in every composition).
+    """
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.object_type import ObjectType
+
+    repository = GlobalHydra.instance().config_loader().repository
+    return sorted(repository.get_group_options(group, ObjectType[kind]))
+
+
+def config_groups() -> dict[str, list[str]]:
+    """Each top-level config group with its options (folders of ``conf/`` and the ConfigStore's groups alike)."""
+    return {g: group_options(g) for g in group_options("", "GROUP") if g != "hydra"}
 
 
 def compose_config(conf_dir: Path, config_name: str, overrides: list[str]) -> dict:

@@ -62,13 +62,12 @@ def _help_groups(*groups: str) -> str:
     Hydra's ``$APP_CONFIG_GROUPS`` lists every group, the internal ones (``schema``, the
     report's folder) too; a template names the groups a user chooses from instead.
     """
-    from hydra.core.global_hydra import GlobalHydra
+    from mcq.config_check import group_options
 
-    loader = GlobalHydra.instance().config_loader()
     lines = []
     for group in groups:
         notes = OPTION_NOTES.get(group, {})
-        options = [f"{o} ({notes[o]})" if o in notes else o for o in sorted(loader.get_group_options(group))]
+        options = [f"{o} ({notes[o]})" if o in notes else o for o in group_options(group)]
         lines.append(f"{group}: {', '.join(options)}")
     return "\n".join(lines)
 
