@@ -1,21 +1,43 @@
 """The first run on a machine says that it compiles the kernel; a run from the cache does not."""
 
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
 from mcq.compile_notice import MESSAGE
 
+ARGS = [sys.executable, "-m", "mcq", "tracking.enabled=false", "run.max_episodes=3"]
+
 
 @pytest.mark.slow
-def test_a_cold_cache_says_it_compiles_and_a_warm_one_is_quiet(tmp_path):
+def test_a_cold_cache_says_it_compiles_at_once(tmp_path):
+    """The notice is printed before the compile starts, so the run is stopped once it has said so
+    (compiling the whole kernel takes 10-20 s of CPU, and the cached runs below prove it works)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
-    args = [sys.executable, "-m", "mcq", "tracking.enabled=false", "run.max_episodes=3"]
-    cold = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert cold.returncode == 0, cold.stderr
-    assert MESSAGE in cold.stderr
-    warm = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.Popen(ARGS, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        started, said = time.monotonic(), []
+        for line in proc.stderr:
+            said.append(line)
+            if MESSAGE in line:
+                break
+        assert any(MESSAGE in line for line in said), "".join(said)
+        assert proc.poll() is None, "the notice came after the compile, not while it ran"
+        assert time.monotonic() - started < 60
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_a_run_from_the_cache_is_quiet(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    first = subprocess.run(ARGS, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr  # fills numba's own cache if no earlier run did
+    warm = subprocess.run(ARGS, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert warm.returncode == 0, warm.stderr
     assert MESSAGE not in warm.stderr
