@@ -140,7 +140,7 @@ def test_bad_input_is_one_line_exit_2_before_anything_exists(tmp_path, monkeypat
 def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.n_trials=3", "study.evaluate_baseline=true")
+    args = study_args(tmp_path, "study.n_trials=3", "study.evaluate_baseline=true", figures=True)
     assert main(args) == 0
     out = capsys.readouterr().out
     study = load(url)

@@ -16,11 +16,13 @@ import warnings
 TINY = ["modality=fm0", "run.max_episodes=12", "study.seeds=2", "study.evaluate_baseline=false"]
 
 
-def study_args(tmp_path, *extra: str, storage: str | None = None, tracking: bool = True) -> list[str]:
+def study_args(tmp_path, *extra: str, storage: str | None = None, tracking: bool = True, figures=False) -> list[str]:
+    """A study command line into ``tmp_path``; Optuna's figures only when asked (they cost an
+    invocation about 2.5 s of CPU, and one test checks them)."""
     url = storage or f"sqlite:///{tmp_path / 'optuna.db'}"
     args = [*TINY, f"study.storage={url}"]
     args.append(f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}" if tracking else "tracking.enabled=false")
-    return [*args, *extra]
+    return [*args, *([] if figures else ["tracking.figures=false"]), *extra]
 
 
 def parsed(*overrides: str):
@@ -67,11 +69,21 @@ def signal_group(proc: subprocess.Popen, sig) -> None:
         pass
 
 
+_STORAGES: dict = {}
+
+
 def load(url: str, name: str = "tuned-fm0"):
+    """The study, through one storage per URL: a new one per read costs ~50 ms of CPU, and the
+    tests poll every 0.2 s while the commands under test need both cores. It never creates
+    Optuna's tables (the command under test does)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    return optuna.load_study(study_name=name, storage=url)
+    if url not in _STORAGES:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _STORAGES[url] = optuna.storages.RDBStorage(url, skip_table_creation=True)
+    return optuna.load_study(study_name=name, storage=_STORAGES[url])
 
 
 def trials(url: str, name: str = "tuned-fm0"):

@@ -189,7 +189,6 @@ class StudyTracking:
             self._finish(table, baseline, wall, ran, figures)
 
     def _finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
-        import matplotlib.pyplot as plt
         from mlflow.entities import RunTag
 
         from mcq.study.summary import best_trial, state_counts
@@ -222,6 +221,8 @@ class StudyTracking:
         self.client.log_text(self.parent_id, table + "\n", "summary.txt")
         self.client.log_text(self.parent_id, json.dumps(out, indent=2, default=str), "best.json")
         if figures:
+            import matplotlib.pyplot as plt  # only then: it costs an invocation about a second
+
             for name, fig in study_figures(study).items():
                 if isinstance(fig, Exception):
                     self.client.set_tag(self.parent_id, f"figure_skipped.{name}", str(fig)[:500])
