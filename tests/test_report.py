@@ -40,7 +40,8 @@ EXP1 = [
 ]
 
 
-pytestmark = pytest.mark.slow  # real MLflow stores, many runs
+# real MLflow stores, many runs; one xdist worker runs them all, so the module's store is built once
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("report")]
 
 
 @pytest.fixture(scope="module")

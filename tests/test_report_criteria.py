@@ -38,6 +38,8 @@ EXP3 = [
     "run.snapshot_episodes=[500]",
 ]
 
+pytestmark = pytest.mark.xdist_group("report_criteria")  # one worker builds the module's fixture, once
+
 
 def _hand_km_median(times: np.ndarray, solved: np.ndarray) -> float:
     """Product-limit estimate, first episode by which half the runs have solved."""

@@ -19,6 +19,8 @@ import pytest
 from test_study_support import children, run_command, study_args
 from test_study_workers import check_budget, distinct, start_two_at_once
 
+pytestmark = pytest.mark.xdist_group("postgres")  # one worker builds the module's fixture, once
+
 
 def _pg_bin() -> str | None:
     found = shutil.which("pg_ctl")
