@@ -90,6 +90,15 @@ CASES = {
     "custom-x-dv-20x5": ("modality.channels=[x,dv]", "discretizer.bins=[20,5]", "agent.table=sparse", "run.seed=15"),
 }
 SHORT = ("run.max_episodes=40", "run.snapshot_episodes=[5,20,39,400]")
+QUICK = {"fm0-10-dense-physical", "fm1-10-dense-paper", "fm2-10-sparse-physical", "fm3-10-dense-physical"}
+QUICK |= {"fm4-10-dense-physical", "fm4_paper-10-dense", "custom-x-dv-20x5"}
+"""The cases of the fast tier (every modality once, dense and sparse, both bounds modes);
+the whole suite runs every case."""
+
+
+def cases(table: dict, quick: set):
+    """``table``'s names as parameters, those not in ``quick`` marked slow."""
+    return [pytest.param(name, marks=() if name in quick else pytest.mark.slow) for name in table]
 
 
 def _both(compose, *overrides):
@@ -123,13 +132,14 @@ def assert_same_run(a, b):
         assert a.evaluation.equals(b.evaluation)
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", cases(CASES, QUICK))
 def test_short_runs_are_identical(compose, case):
     a, b = _both(compose, *CASES[case], *SHORT)
     assert_same_run(a, b)
     assert a.episodes == 40 and sorted(a.snapshots) == [5, 20, 39]
 
 
+@pytest.mark.slow  # the gym engine through two growths: seconds
 def test_runs_across_sparse_table_growths_are_identical(compose):
     # 1024 slots hold 512 states: this run grows the table twice, mid-episode (rows move).
     a, b = _both(
@@ -153,7 +163,9 @@ def test_default_fm0_run_solves_identically(compose):
     assert episodes_to_solve(a.won, 10) == a.episodes == 559
 
 
-@pytest.mark.parametrize("seed, table", [(1, "dense"), (2, "sparse"), (5, "sparse")])
+@pytest.mark.parametrize(
+    "seed, table", [(1, "dense"), pytest.param(2, "sparse", marks=pytest.mark.slow), (5, "sparse")]
+)
 def test_short_solves_are_identical(compose, seed, table):
     a, b = _both(compose, f"run.seed={seed}", f"agent.table={table}", "agent.alpha=0.5", "run.wins_to_solve=2")
     assert_same_run(a, b)

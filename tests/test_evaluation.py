@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
-from test_engine_parity import assert_same_run
+from test_engine_parity import assert_same_run, cases
 
 from mcq.artifacts import read_evaluation, read_q_table
 from mcq.cli import tracked_run
@@ -51,7 +51,7 @@ def assert_same_evaluation(a, b):
     assert a.evaluation.return_mean.tobytes() == b.evaluation.return_mean.tobytes()
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", cases(CASES, {"fm0-10-dense", "fm2-10-sparse-paper", "fm4_paper-10"}))
 def test_both_engines_evaluate_identically(compose, case):
     a, b = _both(compose, *CASES[case], *SMALL, "run.solve_rule=none", "agent.alpha=0.5")
     assert_same_run(a, b)
@@ -115,7 +115,7 @@ def test_none_rule_trains_past_the_streak_solve_on_both_engines(compose):
         ("fast", ("modality=fm0",)),  # the default run: solves at 559
         ("fast", ("modality=fm3", "discretizer.bins=25", "agent.table=sparse", "run.max_episodes=300")),
         ("fast", ("modality=fm2", "agent.epsilon_decay=0.99", "run.max_episodes=300")),
-        ("gym", ("modality=fm1", "agent.table=sparse", "run.max_episodes=120")),
+        pytest.param("gym", ("modality=fm1", "agent.table=sparse", "run.max_episodes=120"), marks=pytest.mark.slow),
     ],
 )
 def test_evaluation_leaves_training_bit_identical(compose, engine, overrides):
