@@ -16,7 +16,6 @@ parent (Linux's parent-death signal) so that it never outlives it.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing
 import os
 import signal
@@ -24,9 +23,10 @@ import sys
 import threading
 from pathlib import Path
 
+from mcq.parent_death import die_with_parent
+
 __all__ = ["FigureWorker"]
 
-_PR_SET_PDEATHSIG = 1
 _started: list[int] = []
 """Set once a process has started its one worker (a forked child inherits it: its runs draw in place)."""
 
@@ -91,11 +91,7 @@ class FigureWorker:
 def _serve(conn, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:  # it died before the line above
+    if not die_with_parent(parent, signal.SIGKILL):
         return
     import traceback
 

@@ -23,7 +23,6 @@ No ``from __future__ import annotations``: Hydra executes plugin modules outside
 ``sys.modules``, where dataclasses cannot resolve string annotations.
 """
 
-import ctypes
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -41,11 +40,12 @@ from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, open_dict
 
+from mcq.parent_death import die_with_parent
+
 GRACE_SECONDS = 0.5
 """How long an interrupted launcher waits for its workers to report before passing its signal on."""
 STOP_SECONDS = 60.0
 """How long it then waits for them to end their runs before killing them (the next command marks those KILLED)."""
-_PR_SET_PDEATHSIG = 1
 
 
 def cores() -> int:
@@ -219,11 +219,7 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
     """A worker: run the jobs it is sent until told to stop (``None``) or interrupted."""
     from mcq.signals import deferred, signal_number
 
-    try:  # SIGTERM when the launching process dies, however it dies (Linux)
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:  # it died before the line above
+    if not die_with_parent(parent, signal.SIGTERM):
         return
     try:
         while (job := conn.recv()) is not None:
