@@ -79,19 +79,19 @@ def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]
         (root / "fig").mkdir()
         nofig = time_command([*sweep, "tracking.figures=false"], root / "nofig")
         fig = time_command(sweep, root / "fig")
-        forked = [*sweep, "hydra/launcher=forked"]  # the experiments' launcher, on the same sweeps
-        for name in ("nofig_forked", "fig_forked"):
+        basic = [*sweep, "hydra/launcher=basic"]  # Hydra's launcher, one job after the other
+        for name in ("nofig_basic", "fig_basic"):
             (root / name).mkdir()
-        nofig_forked = time_command([*forked, "tracking.figures=false"], root / "nofig_forked")
-        fig_forked = time_command(forked, root / "fig_forked")
+        nofig_basic = time_command([*basic, "tracking.figures=false"], root / "nofig_basic")
+        fig_basic = time_command(basic, root / "fig_basic")
     echo(f"whole processes of python -m mcq (medians of {repeats} for single runs), against one untracked run:")
     echo(_line("untracked default run", untracked))
     echo(_line("tracked default run, into an existing store", tracked, untracked))
     echo(_line("tracked default run, creating the store", first, untracked))
     echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures off", nofig, untracked))
     echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures on", fig, untracked))
-    echo(_line("  the same, figures off, hydra/launcher=forked", nofig_forked, untracked))
-    echo(_line("  the same, figures on, hydra/launcher=forked", fig_forked, untracked))
+    echo(_line("  the same, figures off, hydra/launcher=basic", nofig_basic, untracked))
+    echo(_line("  the same, figures on, hydra/launcher=basic", fig_basic, untracked))
     echo("  targets: tracked run <= 2.5x, sweep without figures <= 3.5x, with figures <= 8x (wall)")
     return {
         "untracked": untracked,
@@ -99,8 +99,8 @@ def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]
         "fresh": first,
         "sweep_nofig": nofig,
         "sweep_fig": fig,
-        "sweep_nofig_forked": nofig_forked,
-        "sweep_fig_forked": fig_forked,
+        "sweep_nofig_basic": nofig_basic,
+        "sweep_fig_basic": fig_basic,
     }
 
 

@@ -28,10 +28,10 @@ def test_joblib_launcher_uses_every_core():
     assert launcher.n_jobs == -1 and launcher.prefer == "processes"
 
 
-@pytest.mark.parametrize("experiment", ["exp1", "exp2", "exp3"])
-def test_the_experiments_launch_on_the_forked_launcher(experiment):
-    assert _hydra(f"+experiment={experiment}").launcher._target_.endswith("forked_launcher.ForkedLauncher")
-    assert _hydra(f"+experiment={experiment}", "hydra/launcher=basic").launcher._target_.endswith("BasicLauncher")
+@pytest.mark.parametrize("overrides", [[], ["+experiment=exp1"], ["+experiment=exp3"]])
+def test_sweeps_and_the_experiments_launch_on_the_forked_launcher(overrides):
+    assert _hydra(*overrides).launcher._target_.endswith("forked_launcher.ForkedLauncher")
+    assert _hydra(*overrides, "hydra/launcher=basic").launcher._target_.endswith("BasicLauncher")
 
 
 def test_slurm_launcher_composes_onto_submitit():

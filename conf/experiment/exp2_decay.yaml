@@ -8,9 +8,6 @@
 #   python -m mcq.report experiment=exp2
 defaults:
   - override /modality: fm0
-  # its jobs on every core: workers forked from the process that ran the first job, which
-  # inherit MLflow, the kernel and the composition (hydra/launcher=basic: one after the other)
-  - override /hydra/launcher: forked
 
 seeds: 20   # seeds per configuration: run.seed sweeps range(0, seeds)
 
