@@ -191,6 +191,7 @@ class _Pool:
                         except EOFError:
                             pass
                         proc, _ = self.conns.pop(conn)
+                        conn.close()  # a worker that has just finished a job stops waiting for the next
                         proc.join()
                 for proc, _ in self.conns.values():  # killed: its run stays RUNNING until the next command ends it
                     os.kill(proc.pid, then)
