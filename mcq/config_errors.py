@@ -13,7 +13,7 @@ from __future__ import annotations
 import difflib
 from dataclasses import fields, is_dataclass
 from enum import Enum
-from typing import Any, get_type_hints
+from typing import Any, get_origin, get_type_hints
 
 from mcq.settings import ConfigError
 
@@ -52,24 +52,28 @@ def _field_rule(cls, name: str) -> str:
     rule = next((f.metadata.get("range") for f in fields(cls) if f.name == name), None)
     if hint is bool:
         return "true, false"
-    what = {int: "an integer", float: "a number", str: "a string"}.get(hint, f"a value of type {hint}")
+    kinds = {int: "an integer", float: "a number", str: "a string", dict: "a mapping", list: "a list"}
+    what = kinds.get(get_origin(hint) or hint, f"a value of type {hint}")
     if rule is None:
         return what
     described = rule.describe(name, hint is int)
     return described if described.startswith(what) else f"{what}, {described}"
 
 
-def from_omegaconf(exc, plain: dict | None = None, value: Any = None) -> ConfigError:
-    """An OmegaConf error raised on the schema as :class:`ConfigError`."""
-    from omegaconf.errors import ConfigAttributeError, ConfigKeyError
+def from_omegaconf(exc, plain: dict | None = None, value: Any = None, prefix: str = "") -> ConfigError:
+    """An OmegaConf error raised on the schema as :class:`ConfigError` (keys of a section checked on
+    its own, :func:`mcq.settings.section_from`, get the section's ``prefix``)."""
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, MissingMandatoryValue
 
-    full_key = str(getattr(exc, "full_key", None) or getattr(exc, "key", None) or "config")
-    cls = getattr(exc, "object_type", None)
+    key = str(getattr(exc, "full_key", None) or getattr(exc, "key", None) or "config")
+    full_key, cls = prefix + key, getattr(exc, "object_type", None)
     leaf = full_key.rpartition(".")[2]
     if value is None:
-        value = _lookup(plain or {}, full_key, getattr(exc, "value", None))
+        value = _lookup(plain or {}, key, getattr(exc, "value", None))
     if isinstance(exc, (ConfigKeyError, ConfigAttributeError)):
         return unknown_key(cls, full_key, value)
+    if isinstance(exc, MissingMandatoryValue):
+        return ConfigError(full_key, "missing", "a required key without a default; give it")
     allowed = _field_rule(cls, leaf)
     return ConfigError(full_key, value, f"allowed: {allowed}{nearest(value, allowed.split(', ')) if cls else ''}")
 

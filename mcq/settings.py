@@ -41,6 +41,7 @@ __all__ = [
     "settings_from_dict",
     "settings_from_config",
     "register_configs",
+    "section_from",
     "flatten",
     "show_value",
 ]
@@ -545,23 +546,42 @@ def settings_from_config(cfg) -> Settings:
             typed = cfg
         else:
             plain = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
-            typed = OmegaConf.merge(_schema(), {k: v for k, v in plain.items() if k != "hydra"})
+            typed = OmegaConf.merge(_schema(Settings), {k: v for k, v in plain.items() if k != "hydra"})
         _refuse_unknown(typed, OmegaConf.get_type(typed), "")
         return OmegaConf.to_object(typed)
     except OmegaConfBaseException as exc:
         raise from_omegaconf(exc, OmegaConf.to_container(cfg) if isinstance(cfg, DictConfig) else cfg) from None
 
 
-_SCHEMA: list = []
-
-
-def _schema():
-    """The schema as an OmegaConf config, built once (building it costs tens of milliseconds)."""
+@functools.cache
+def _schema(cls: type):
+    """A schema as an OmegaConf config, built once (building it costs tens of milliseconds)."""
     from omegaconf import OmegaConf
 
-    if not _SCHEMA:
-        _SCHEMA.append(OmegaConf.structured(Settings))
-    return _SCHEMA[0]
+    return OmegaConf.structured(cls)
+
+
+def section_from(cls: type, raw: dict, key: str):
+    """The section dataclass ``cls`` from the plain mapping ``raw`` found at config key ``key``.
+
+    For a section outside the composed schema (the study's, whose keys Hydra's ``~key`` must
+    be able to delete, and its free-form space): OmegaConf checks types, missing and unknown
+    keys, then the section's own rules run; every error is one :class:`ConfigError` naming the
+    full key (a section without a ``_key`` of its own gets ``key``'s).
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from mcq.config_errors import from_omegaconf
+
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(_schema(cls), raw))
+    except OmegaConfBaseException as exc:
+        raise from_omegaconf(exc, raw, prefix=f"{key}.") from None
+    except ConfigError as exc:
+        if cls._key:
+            raise
+        raise ConfigError(f"{key}.{exc.key}", exc.value, exc.allowed) from None
 
 
 def _refuse_unknown(node, cls, prefix: str) -> None:

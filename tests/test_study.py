@@ -119,7 +119,7 @@ def test_paper_grid_is_a_full_grid_without_pruning():
             "study.storage=redis://localhost is not allowed; allowed backends: sqlite, postgresql, mysql",
         ),
         (["study.storage=not a url"], "study.storage=not a url is not allowed; not a SQLAlchemy URL"),
-        (["+study.foo=1"], "study.foo=1 is not allowed; unknown key; allowed keys in 'study'"),
+        (["+study.foo=1"], "study.foo=1 is not allowed; unknown config key; allowed keys in 'study'"),
         (["modality=fm0,fm1"], "modality=fm0,fm1 is not allowed; a study command runs one study"),
         (["agent.alpha=2"], "agent.alpha=2 is not allowed; allowed: 0 < alpha <= 1"),
     ],

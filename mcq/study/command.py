@@ -27,15 +27,13 @@ re-run the same command to resume).
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
 from mcq.settings import ConfigError, Settings
-from mcq.study.typed import build, rule
 
-__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "StudyOptions", "main", "validate", "study_names"]
+__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "main", "validate", "study_names"]
 
 EXIT_STORAGE_DOWN = 1
 
@@ -88,35 +86,6 @@ def check_study_file(name: str) -> None:
         raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")
 
 
-@dataclass(frozen=True)
-class StudyOptions:
-    name: str | None = rule("a non-empty name, or null for <definition>-<modality>", lambda v: bool(v.strip()))
-    storage: str | None = rule("a SQLAlchemy URL, or null for the embedded SQLite file", lambda v: bool(v))
-    workers: int = rule("an integer >= 1 (worker processes on this machine)", lambda v: v >= 1)
-    heartbeat_seconds: int = rule("an integer >= 1", lambda v: v >= 1)
-    """A running trial records a heartbeat this often (Optuna's ``heartbeat_interval``)."""
-    grace_seconds: int = rule("an integer >= 2", lambda v: v >= 2)
-    """A running trial silent this long is failed and re-run (Optuna's ``grace_period``)."""
-    evaluate_baseline: bool = rule("true, false")
-    compare: tuple[str, ...] = rule("modality labels, each once: [fm0,fm1]", lambda v: len(set(v)) == len(v))
-
-
-OPTION_KEYS = tuple(StudyOptions.__dataclass_fields__)
-
-
-def parse_options(raw: dict) -> StudyOptions:
-    options = build(StudyOptions, {k: raw[k] for k in OPTION_KEYS if k in raw}, "study")
-    if options.grace_seconds <= options.heartbeat_seconds:
-        from mcq.settings import ConfigError
-
-        raise ConfigError(
-            "study.grace_seconds",
-            options.grace_seconds,
-            f"allowed: more than study.heartbeat_seconds={options.heartbeat_seconds}",
-        )
-    return options
-
-
 class StudyCommand(NamedTuple):
     """A composed study command line, checked."""
 
@@ -127,7 +96,7 @@ class StudyCommand(NamedTuple):
     defn: Any
     """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
     options: Any
-    """The :class:`StudyOptions`: how this invocation runs it."""
+    """The :class:`~mcq.study.definition.StudySection`, whose options say how this invocation runs it."""
     settings: Settings
 
 
@@ -135,25 +104,20 @@ def validate(cfg) -> StudyCommand:
     """A composed config (DictConfig or plain dict) as a :class:`StudyCommand`; raises :class:`ConfigError`."""
     from omegaconf import DictConfig, OmegaConf
 
-    from mcq.settings import settings_from_dict
-    from mcq.study.definition import DEFINITION_KEYS, parse_definition
+    from mcq.settings import section_from, settings_from_dict
+    from mcq.study.definition import StudySection, parse_definition
     from mcq.study.storage import experimental_once, resolve_url
 
     experimental_once()  # before the sampler and pruner are built
-    if isinstance(cfg, DictConfig):
-        cfg = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
-    cfg = {k: v for k, v in cfg.items() if k != "hydra"}
-    raw = cfg.pop("study", None) or {}
+    plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True) if isinstance(cfg, DictConfig) else cfg
+    run_cfg = {k: v for k, v in plain.items() if k not in ("hydra", "study")}
+    raw = plain.get("study") or {}
     check_study_file(str(raw.get("definition")))
-    allowed = DEFINITION_KEYS + OPTION_KEYS
-    for k in raw:
-        if k not in allowed:
-            raise ConfigError(f"study.{k}", raw[k], f"unknown key; allowed keys in 'study': {', '.join(allowed)}")
-    settings = settings_from_dict(cfg)
-    options = parse_options(raw)
-    defn = parse_definition(raw, cfg)
-    resolve_url(options.storage)
-    return StudyCommand(cfg, raw, defn, options, settings)
+    settings = settings_from_dict(run_cfg)
+    section = section_from(StudySection, raw, "study")
+    defn = parse_definition(section, run_cfg, settings)
+    resolve_url(section.storage)
+    return StudyCommand(run_cfg, raw, defn, section, settings)
 
 
 def _job(command: StudyCommand) -> int:

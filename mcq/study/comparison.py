@@ -9,8 +9,7 @@ from the studies in the storage.
 from __future__ import annotations
 
 from mcq.settings import ConfigError
-from mcq.study.command import StudyOptions
-from mcq.study.definition import StudyDefinition
+from mcq.study.definition import StudyDefinition, StudySection
 from mcq.study.objective import SEEDS_ATTR
 from mcq.study.summary import best_trial, fmt, state_counts
 
@@ -34,7 +33,7 @@ class ModalityBest:
         return self.best.value if self.best else None
 
 
-def load_bests(options: StudyOptions, defn: StudyDefinition, modalities) -> list[ModalityBest]:
+def load_bests(options: StudySection, defn: StudyDefinition, modalities) -> list[ModalityBest]:
     import optuna
 
     from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
@@ -125,7 +124,7 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
     return fig
 
 
-def compare_studies(defn: StudyDefinition, options: StudyOptions, settings, echo=print) -> str | None:
+def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo=print) -> str | None:
     """Print the comparison; log it to MLflow when tracking is on (returns the run id)."""
     bests = load_bests(options, defn, options.compare)
     table = comparison_table(bests, defn)

@@ -1,23 +1,15 @@
-"""What a study is: one YAML file in ``studies/``, composed by Hydra under the ``study`` key.
+"""What a study is: the ``study`` section's schema, and the definition it is checked into.
 
-A definition is versioned with the code because it *is* the experiment: the search space,
-the algorithms, how many trials and seeds, and how a trial is scored. The options of one
-invocation (storage, workers, ...) are kept apart (:class:`mcq.study.command.StudyOptions`),
-so that resuming a study from another machine cannot silently change what it measures: the
-parts that define the measurement are fingerprinted (:meth:`StudyDefinition.fingerprint`)
-and a resumed study must match them. Every key of a definition is given in its file (the
-shipped ones show them all); only ``objective.metric`` has a default, the score study files
-had before it existed.
+A definition (a YAML file in ``studies/``, versioned with the code because it *is* the
+experiment) says what is measured: space, seeds, objective, sampler, pruner, n_trials. The
+options of one invocation (storage, workers, ...; their values in ``conf/study_config.yaml``)
+change nothing a trial measures, so a study can be resumed with other ones; the measured parts
+are fingerprinted (:meth:`StudyDefinition.fingerprint`) and a resumed study must match them.
 
-The sampler and pruner are any Optuna class, built by Hydra from ``_target_`` and keyword
-arguments (:class:`Algorithm`): ``sampler: {_target_: tpe, seed: 0, multivariate: true}`` or
-``pruner: {_target_: optuna.pruners.WilcoxonPruner, p_threshold: 0.1}``: the short names
-below stand for Optuna's common classes, any other ``_target_`` is a dotted class path, and
-the other keys go to its constructor (``hydra.utils.instantiate``), so mcq keeps no registry
-of what each class accepts. Two things are filled in from the study: the grid sampler's
-search space, and the hyperband pruner's ``max_resource`` (the number of seeds). A sampler's
-``seed`` is the study's base seed; every worker process derives its own from it
-(:func:`mcq.study.worker.process_seed`).
+The section is a structured config (:class:`StudySection`) that OmegaConf checks once composed,
+not while (Hydra's ``~study.sampler`` must be able to drop a key before ``+study.sampler=...``).
+Samplers and pruners are any Optuna class, built by Hydra from ``_target_`` (a short name below
+or a class path) and keyword arguments: mcq keeps no registry of what each class accepts.
 """
 
 from __future__ import annotations
@@ -27,38 +19,17 @@ import hashlib
 import inspect
 import json
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from enum import StrEnum
+from typing import Any, ClassVar, Optional
 
-from mcq.settings import ConfigError, Settings, settings_from_dict
+from omegaconf import MISSING
+
+from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
 from mcq.study.search_space import SearchSpace, parse_space
-from mcq.study.typed import build, rule, typed_value
 
-__all__ = [
-    "SAMPLERS",
-    "PRUNERS",
-    "Algorithm",
-    "parse_algorithm",
-    "DEFINITION_KEYS",
-    "METRICS",
-    "Objective",
-    "StudyDefinition",
-    "parse_definition",
-    "study_name",
-    "baseline_config",
-]
+__all__ = ["DEFINITION_KEYS", "StudySection", "StudyDefinition", "parse_definition", "study_name"]
 
-DEFINITION_KEYS = (
-    "definition",
-    "description",
-    "n_trials",
-    "seeds",
-    "objective",
-    "sampler",
-    "pruner",
-    "space",
-    "baseline",
-)
-
+DEFINITION_KEYS = tuple("definition description n_trials seeds objective sampler pruner space baseline".split())
 
 SAMPLERS = {
     "tpe": "optuna.samplers.TPESampler",
@@ -78,6 +49,96 @@ PRUNERS = {
 }
 
 
+class Statistic(StrEnum):
+    mean = "mean"
+    median = "median"
+
+
+class Metric(StrEnum):
+    episodes_to_solve = "episodes_to_solve"
+    """The streak's episodes, minimised."""
+    episodes_to_robust_solve = "episodes_to_robust_solve"
+    """Episodes to the greedy evaluations' robust solve, minimised (run.solve_rule=greedy)."""
+    final_eval_success = "final_eval_success"
+    """The last greedy evaluation's share of starts reaching the goal, maximised (run.solve_rule=none)."""
+
+
+METRICS = {
+    Metric.episodes_to_solve: ("minimize", ("streak", "none")),
+    Metric.episodes_to_robust_solve: ("minimize", ("greedy",)),
+    Metric.final_eval_success: ("maximize", ("none",)),
+}
+"""Each metric's direction, and the ``run.solve_rule`` values it can be measured under (the
+episodes to a solve need the rule that stops there; the final evaluation a run of the whole budget)."""
+
+
+@dataclass
+class Objective(_Section):
+    _key: ClassVar[str] = "study.objective"
+    statistic: Statistic = MISSING
+    """How a trial's per-seed values combine."""
+    unsolved_penalty: float = ranged(MISSING, 0, what="a number of episodes >= 0")
+    """Added to ``run.max_episodes`` for a seed that never solved: it ranks below every solved one."""
+    metric: Metric = Metric.episodes_to_solve
+
+    @property
+    def direction(self) -> str:
+        return METRICS[self.metric][0]
+
+    @property
+    def evaluates(self) -> bool:
+        """Whether the score needs the greedy evaluations (else trials train without them)."""
+        return self.metric != Metric.episodes_to_solve
+
+    def measured(self) -> dict:
+        """What fingerprints hash: the metric only when not the default, and a whole penalty as an
+        integer, so that studies made before the metric and this schema existed keep theirs."""
+        penalty = self.unsolved_penalty
+        out = {"statistic": str(self.statistic), "unsolved_penalty": int(penalty) if penalty.is_integer() else penalty}
+        return {**out, "metric": str(self.metric)} if self.evaluates else out
+
+
+@dataclass
+class StudySection(_Section):
+    """The ``study`` section: a definition's keys (:data:`DEFINITION_KEYS`), then the invocation's options."""
+
+    _key: ClassVar[str] = "study"
+    definition: str = MISSING
+    """The file's name in ``studies/`` (set when the file is registered)."""
+    description: str = ""
+    n_trials: Optional[int] = ranged(MISSING, 1)  # noqa: UP045 -- OmegaConf 2.3 reads Optional
+    """COMPLETE + PRUNED trials the study needs; null: the grid's size."""
+    seeds: Any = MISSING
+    """A count, or a list of distinct seeds; every trial trains on each (the baseline too)."""
+    objective: Objective = MISSING
+    sampler: dict[str, Any] = MISSING
+    pruner: dict[str, Any] = MISSING
+    space: dict[str, Any] = MISSING
+    baseline: dict[str, Any] = MISSING
+    """Overlay on the run config that gives the paper's fixed parameters ({}: the config's own)."""
+    name: Optional[str] = MISSING  # noqa: UP045
+    storage: Optional[str] = MISSING  # noqa: UP045
+    workers: int = ranged(MISSING, 1, what="an integer >= 1 (worker processes on this machine)")
+    heartbeat_seconds: int = ranged(MISSING, 1)
+    grace_seconds: int = ranged(MISSING, 2)
+    evaluate_baseline: bool = MISSING
+    compare: list[str] = MISSING
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for key in ("name", "storage"):
+            if getattr(self, key) is not None and not getattr(self, key).strip():
+                raise ConfigError(f"study.{key}", getattr(self, key), "allowed: a non-empty value, or null")
+        if len(set(self.compare)) != len(self.compare):
+            raise ConfigError("study.compare", self.compare, "allowed: modality labels, each once: [fm0,fm1]")
+        if self.grace_seconds <= self.heartbeat_seconds:
+            raise ConfigError(
+                "study.grace_seconds",
+                self.grace_seconds,
+                f"allowed: more than study.heartbeat_seconds={self.heartbeat_seconds}",
+            )
+
+
 @dataclass(frozen=True)
 class Algorithm:
     """A sampler or pruner as configured: picklable, built anew in every worker process."""
@@ -85,8 +146,15 @@ class Algorithm:
     key: str
     """``study.sampler`` or ``study.pruner`` (for messages)."""
     target: str
-    """The dotted class path."""
     kwargs: tuple[tuple[str, Any], ...]
+
+    @classmethod
+    def parse(cls, key: str, raw: dict, short: dict) -> Algorithm:
+        raw = dict(raw)
+        target = raw.pop("_target_", next(iter(short)))
+        if not isinstance(target, str) or not target:
+            raise ConfigError(f"{key}._target_", target, f"allowed: {', '.join(short)} or a dotted class path")
+        return cls(key, short.get(target, target), tuple(sorted(raw.items())))
 
     @property
     def seed(self) -> int:
@@ -118,80 +186,22 @@ class Algorithm:
 
     def build(self, **study_given):
         """The Optuna object; ``study_given`` (seed, search_space, ...) overrides the configured keywords."""
-        partial = self._partial()
         try:
-            return partial(**study_given)
+            return self._partial()(**study_given)
         except (TypeError, ValueError, ImportError) as exc:
             raise ConfigError(self.key, dict(self.kwargs), f"{self.name} refused them: {exc}") from None
-
-
-def parse_algorithm(key: str, raw: Any, default: str) -> Algorithm:
-    """The section ``key`` (``study.sampler``/``study.pruner``) with its short name resolved."""
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise ConfigError(key, raw, "allowed: a mapping {_target_: <short name or class path>, <keyword>: ...}")
-    raw = dict(raw)
-    target = raw.pop("_target_", default)
-    short = SAMPLERS if key.endswith("sampler") else PRUNERS
-    if not isinstance(target, str) or not target:
-        raise ConfigError(f"{key}._target_", target, f"allowed: {', '.join(short)} or a dotted class path")
-    return Algorithm(key, short.get(target, target), tuple(sorted(raw.items())))
-
-
-DEFAULT_METRIC = "episodes_to_solve"
-METRICS = {
-    "episodes_to_solve": ("minimize", ("streak", "none")),
-    "episodes_to_robust_solve": ("minimize", ("greedy",)),
-    "final_eval_success": ("maximize", ("none",)),
-}
-"""Each per-seed metric a study may score: its direction, and the ``run.solve_rule`` values it
-is measured under (the episodes to a solve need the rule that stops there; the final greedy
-evaluation is of a run that trained its whole budget)."""
-
-
-@dataclass(frozen=True)
-class Objective:
-    statistic: Literal["mean", "median"]
-    """How a trial's per-seed values combine."""
-    unsolved_penalty: float = rule("a number of episodes >= 0", lambda v: v >= 0)
-    """Episodes added to ``run.max_episodes`` for a seed that never solved, so that an unsolved
-    seed always scores worse than any solved one."""
-    metric: Literal["episodes_to_solve", "episodes_to_robust_solve", "final_eval_success"] = DEFAULT_METRIC
-    """The seed's score: ``episodes_to_solve`` (the streak, minimised), ``episodes_to_robust_solve``
-    (greedy evaluations, minimised; run.solve_rule=greedy) or ``final_eval_success`` (the last
-    greedy evaluation's share of starts reaching the goal, maximised; run.solve_rule=none)."""
-
-    @property
-    def direction(self) -> str:
-        return METRICS[self.metric][0]
-
-    @property
-    def evaluates(self) -> bool:
-        """Whether the score needs the greedy evaluations (else trials train without them)."""
-        return self.metric != DEFAULT_METRIC
-
-    def measured(self, raw: dict) -> dict:
-        """The objective as fingerprints hash it: the file's keys, the metric only when not the default
-        (so that studies made before the metric existed keep their fingerprint)."""
-        out = {k: v for k, v in raw.items() if k != "metric"}
-        return out if self.metric == DEFAULT_METRIC else {**out, "metric": self.metric}
 
 
 @dataclass(frozen=True)
 class StudyDefinition:
     definition: str
-    """The file's name in ``studies/`` (set when the file is registered)."""
     n_trials: int
-    """COMPLETE + PRUNED trials the study needs, however many invocations and workers."""
     seeds: tuple[int, ...]
-    """Every trial trains once per seed, on the same seeds (the paper baseline too)."""
     objective: Objective
     sampler: Algorithm
     pruner: Algorithm
     space: SearchSpace
     baseline: dict = field(default_factory=dict)
-    """Overlay on the run config that gives the paper's fixed parameters ({}: the config's own)."""
     description: str = ""
 
     @property
@@ -217,14 +227,14 @@ class StudyDefinition:
         """Hash of what the objective measures: run config (less seed and tracking), space, seeds, objective."""
         measured = {k: v for k, v in run_cfg.items() if k != "tracking"}
         measured["run"] = {k: v for k, v in measured.get("run", {}).items() if k != "seed"}
-        objective = self.objective.measured(raw["objective"])
-        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds), "objective": objective}
+        payload = {"run": measured, "space": raw.get("space"), "seeds": list(self.seeds)}
+        payload["objective"] = self.objective.measured()
         return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def describe_objective(self, settings: Settings) -> str:
         o = self.objective
         seeds = ",".join(map(str, self.seeds))
-        if o.metric == "final_eval_success":
+        if o.metric == Metric.final_eval_success:
             return f"{o.statistic} {o.metric} over seeds {seeds}, maximised"
         return (
             f"{o.statistic} {o.metric} over seeds {seeds}, minimised "
@@ -239,74 +249,58 @@ def study_name(definition: str, settings: Settings) -> str:
 
 
 def _seeds(value) -> tuple[int, ...]:
-    allowed = "a count >= 1, or a non-empty list of distinct seeds >= 0"
     if isinstance(value, int) and not isinstance(value, bool):
-        if value < 1:
-            raise ConfigError("study.seeds", value, f"allowed: {allowed}")
-        return tuple(range(value))
-    seeds = typed_value("study.seeds", value, tuple[int, ...], allowed)
-    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ConfigError("study.seeds", value, f"allowed: {allowed}")
+        seeds = tuple(range(value))
+    else:
+        seeds = tuple(value) if isinstance(value, (list, tuple)) else ()
+    bad = any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds)
+    if not seeds or bad or len(set(seeds)) < len(seeds):
+        raise ConfigError("study.seeds", value, "allowed: a count >= 1, or a non-empty list of distinct seeds >= 0")
     return seeds
 
 
-def parse_definition(raw: dict, run_cfg: dict) -> StudyDefinition:
-    """Validate the definition part of the ``study`` section against the run config ``run_cfg``.
-
-    Raises :class:`ConfigError` (one line naming key, value and what is allowed); the sampler
-    and pruner are built once here, so a bad keyword or a missing package fails before any trial.
-    """
-    for k in ("n_trials", "seeds", "objective", "sampler", "pruner", "space"):
-        if k not in raw:
-            raise ConfigError(f"study.{k}", "missing", "every study file gives it (see studies/tuned.yaml)")
-    settings = settings_from_dict(run_cfg)
-    space = parse_space(raw["space"], run_cfg)
-    seeds = _seeds(raw["seeds"])
-    objective = build(Objective, raw["objective"], "study.objective")
-    solve_rule = str(settings.run.solve_rule)
-    if solve_rule not in METRICS[objective.metric][1]:
-        fits = [m for m, (_, rules) in METRICS.items() if solve_rule in rules]
+def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -> StudyDefinition:
+    """The definition, checked against the run config (one-line :class:`ConfigError`s); the sampler
+    and pruner are built once here, so a bad keyword or a missing package fails before any trial."""
+    space = parse_space(section.space, run_cfg)
+    objective, solve_rule = section.objective, str(settings.run.solve_rule)
+    rules = METRICS[objective.metric][1]
+    if solve_rule not in rules:
+        fits = [m for m, (_, r) in METRICS.items() if solve_rule in r]
         raise ConfigError(
             "study.objective.metric",
             objective.metric,
-            f"it needs run.solve_rule={' or '.join(METRICS[objective.metric][1])} (this run's is {solve_rule}); "
+            f"it needs run.solve_rule={' or '.join(rules)} (this run's is {solve_rule}); "
             f"allowed with run.solve_rule={solve_rule}: {', '.join(fits)}",
         )
     if objective.evaluates and settings.eval.every == 0:
         raise ConfigError("study.objective.metric", objective.metric, "it needs eval.every > 0 (greedy evaluations)")
-    sampler = parse_algorithm("study.sampler", raw["sampler"], "tpe")
-    pruner = parse_algorithm("study.pruner", raw["pruner"], "median")
-    n_trials = raw["n_trials"]
-    grid_size = None
+    sampler = Algorithm.parse("study.sampler", section.sampler, SAMPLERS)
+    n_trials = section.n_trials
     if sampler.is_a("GridSampler"):
         for p in space.params:
             if p.kind != "categorical":
                 raise ConfigError(f"study.space.{p.key}.kind", p.kind, "the grid sampler needs kind: categorical")
-        grid_size = 1
-        for p in space.params:
-            grid_size *= len(p.choices)
-        n_trials = grid_size if n_trials is None else n_trials
-    n_trials = typed_value("study.n_trials", n_trials, int, "an integer >= 1")
-    if n_trials < 1 or (grid_size is not None and n_trials > grid_size):
-        upto = f"1 ... {grid_size} (the grid has {grid_size} points)" if grid_size else "an integer >= 1"
-        raise ConfigError("study.n_trials", n_trials, f"allowed: {upto}")
-    baseline = raw.get("baseline") or {}
-    if not isinstance(baseline, dict):
-        raise ConfigError("study.baseline", baseline, "allowed: a mapping overlaid on the run config")
+        size = len(space.grid_points())
+        n_trials = size if n_trials is None else n_trials
+        if n_trials > size:
+            raise ConfigError("study.n_trials", n_trials, f"allowed: 1 ... {size} (the grid has {size} points)")
+    elif n_trials is None:
+        raise ConfigError("study.n_trials", "null", "allowed: an integer >= 1 (null only for the grid sampler)")
     try:
-        settings_from_dict(_overlay(run_cfg, baseline))
+        settings_from_dict(_overlay(run_cfg, section.baseline))
     except ConfigError as exc:
         raise ConfigError(f"study.baseline.{exc.key}", exc.value, exc.allowed) from None
     defn = StudyDefinition(
-        definition=str(raw.get("definition") or "study"),
-        n_trials=n_trials,
-        seeds=seeds,
-        objective=objective,
-        sampler=sampler,
-        pruner=pruner,
-        space=space,
-        baseline=baseline,
-        description=str(raw.get("description") or ""),
+        section.definition,
+        n_trials,
+        _seeds(section.seeds),
+        objective,
+        sampler,
+        Algorithm.parse("study.pruner", section.pruner, PRUNERS),
+        space,
+        section.baseline,
+        section.description,
     )
     defn.make_sampler(sampler.seed)
     defn.make_pruner()

@@ -17,8 +17,7 @@ from contextlib import ExitStack
 from datetime import datetime
 
 from mcq.settings import ConfigError, Settings
-from mcq.study.command import StudyOptions
-from mcq.study.definition import StudyDefinition, study_name
+from mcq.study.definition import StudyDefinition, StudySection, study_name
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
@@ -106,7 +105,7 @@ def fail_stale(study, grace_seconds: int) -> None:
                 pass  # another command got there first
 
 
-def _wait_for_running(study, options: StudyOptions, echo) -> None:
+def _wait_for_running(study, options: StudySection, echo) -> None:
     """Wait for trials still running elsewhere; a dead worker's goes stale after the grace period."""
     from optuna.trial import TrialState
 
@@ -130,7 +129,7 @@ def _finished(study) -> int:
 
 
 def run_study(
-    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudyOptions, settings: Settings, echo=_say
+    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=_say
 ) -> int:
     """The whole invocation; returns the command's exit code."""
     import optuna

@@ -15,12 +15,14 @@ behaviour changes most; the Optuna parameter is then named ``1-<key>``.
 from __future__ import annotations
 
 import copy
+import itertools
 from dataclasses import dataclass, replace
-from enum import Enum
-from typing import Any, Literal
+from enum import Enum, StrEnum
+from typing import Any, Optional
 
-from mcq.settings import ConfigError, Settings, settings_from_dict
-from mcq.study.typed import build, rule
+from omegaconf import MISSING
+
+from mcq.settings import ConfigError, Settings, _Section, ranged, section_from, settings_from_dict
 
 __all__ = ["Param", "SearchSpace", "parse_space"]
 
@@ -31,19 +33,26 @@ _NOT_TUNABLE = {
 }
 
 
-@dataclass(frozen=True)
-class Param:
-    """One tuned config key, as its study file gives it."""
+class Kind(StrEnum):
+    float = "float"
+    int = "int"
+    categorical = "categorical"
 
-    key: str
+
+@dataclass
+class Param(_Section):
+    """One tuned config key, as its study file gives it (checked by OmegaConf, then :func:`_param`)."""
+
+    key: str = MISSING
     """Dotted config path, e.g. ``agent.alpha`` (``agent.q_init`` with ``index``)."""
-    kind: Literal["float", "int", "categorical"]
-    low: float | None = rule("a finite number", default=None)
-    high: float | None = rule("a finite number", default=None)
-    log: Literal[False, True, "complement"] = False
-    step: float | None = rule("a number > 0", lambda v: v > 0, default=None)
-    choices: tuple[Any, ...] | None = rule("a non-empty list of distinct values", default=None)
-    index: int | None = rule("an integer >= 0", lambda v: v >= 0, default=None)
+    kind: Kind = MISSING
+    low: Optional[float] = None  # noqa: UP045 -- OmegaConf 2.3 reads Optional
+    high: Optional[float] = None  # noqa: UP045
+    log: Any = False
+    """false, true, or complement (OmegaConf has no bool-or-string type)."""
+    step: Optional[float] = ranged(None, 0, low_open=True)  # noqa: UP045
+    choices: Optional[list[Any]] = None  # noqa: UP045
+    index: Optional[int] = ranged(None, 0)  # noqa: UP045
     """Element of a list-valued key, e.g. 1 for q_init's upper value."""
 
     @property
@@ -134,6 +143,10 @@ class SearchSpace:
         """The search space of Optuna's GridSampler (every parameter categorical)."""
         return {p.name: list(p.choices) for p in self.params}
 
+    def grid_points(self) -> list[dict]:
+        grid = self.grid()
+        return [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
+
 
 def _get(cfg: dict, key: str):
     node: Any = cfg
@@ -175,7 +188,9 @@ def _current(key: str, spec: dict, cfg: dict) -> Any:
 def _param(key: str, spec: dict, cfg: dict) -> Param:
     at = f"study.space.{key}"
     current = _current(key, spec, cfg)
-    p = build(Param, {**spec, "key": key}, at)
+    p = section_from(Param, {**spec, "key": key}, at)
+    if p.log not in (False, True, "complement"):
+        raise ConfigError(f"{at}.log", p.log, "allowed: false, true, complement")
     if isinstance(current, list) != (p.index is not None):
         raise ConfigError(at, current, "give index: i to tune one element of a list-valued key, and only then")
     if p.index is not None and p.index >= len(current):
@@ -202,9 +217,7 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
         if p.step is not None and p.log and not (p.kind == "int" and p.step == 1):
             raise ConfigError(f"{at}.step", p.step, "not allowed with a log scale")
         if p.kind == "int":
-            p = Param(
-                key, "int", int(p.low), int(p.high), p.log, None if p.step is None else int(p.step), None, p.index
-            )
+            p = replace(p, low=int(p.low), high=int(p.high), step=None if p.step is None else int(p.step))
         ends = [("low", p.low), ("high", p.high)]
     # Every value the range can produce must be one the run accepts; the ends are enough
     # because every run-config constraint is an interval.
@@ -218,7 +231,7 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
 
 def parse_space(space: Any, cfg: dict) -> SearchSpace:
     """Validate a study's ``space`` against the run config ``cfg`` (raises :class:`ConfigError`)."""
-    if not isinstance(space, dict) or not space:
+    if not space:
         raise ConfigError("study.space", space, "allowed: a non-empty mapping of config keys to parameters")
     params = tuple(_param(key, spec, cfg) for key, spec in _leaves(space))
     labels = [p.label for p in params]
