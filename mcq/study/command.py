@@ -1,32 +1,17 @@
 """``python -m mcq.study study=<name> modality=<fm> [overrides]``: run, resume or compare studies.
 
-A Hydra app on the shared entry path (:mod:`mcq.entry`), like ``python -m mcq``: Hydra
-composes ``conf/study_config.yaml``, the run's own config groups (so ``modality=fm3``,
-``agent.gamma=0.99`` or ``run.max_episodes=2000`` mean what they mean for ``python -m mcq``)
-plus a study definition from ``studies/`` under ``study``. A study is one long job in the
-launch folder; ``--help`` is the config's help template.
-
-The definitions live in ``studies/``, beside ``conf/`` rather than in it, because a
-definition is an experiment, not a building block of a run; registering each file in
-Hydra's ConfigStore as an option of the group ``study`` lets ``study=<name>`` select one and
-``study.<key>=...`` override any of its keys like any other config value (the file's name
-is recorded as ``study.definition``). A file that does not parse is registered empty and
-remembered with its error, so that only the study it defines fails (naming the file and
-line) while the others and ``--help`` (which marks it broken) still work.
-
-The options of one invocation (:class:`StudyOptions`: storage, workers, ...) change nothing a
-trial measures, so a study can be resumed with other options (more workers, another
-machine) and stay one study; their defaults live in ``conf/study_config.yaml`` only.
-
-Everything is checked before anything is created; bad input prints one line naming the
-key, the value and what is allowed. Exit codes: 0 done, 1 the storage is down or the study
-fell short of ``n_trials``, 2 bad input, 130 Ctrl-C and 143 SIGTERM (finished trials kept;
-re-run the same command to resume).
+A Hydra app on the shared entry path (:mod:`mcq.entry`): ``conf/study_config.yaml`` composes a
+run's config groups (``modality=fm3`` means what it means for ``python -m mcq``) plus a study
+definition under ``study``. The definitions live in ``studies/``, beside ``conf/``, because a
+definition is an experiment, not a building block of a run; each file is registered as an option
+of the ConfigStore group ``study``, so ``study.<key>=...`` overrides it like any config value. A
+file that does not parse is registered empty with its error, so that only its own study fails
+(naming file and line) while the others and ``--help`` still work. Exit codes: 0 done, 1 the
+storage is down or the study fell short of ``n_trials``, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -80,12 +65,6 @@ def register_studies(folder: Path | None = None) -> None:
     OPTION_NOTES["study"] = {name: f"broken: {error}" for name, error in BROKEN.items()}
 
 
-def check_study_file(name: str) -> None:
-    """Raise the one-line error of the chosen study when its file is broken."""
-    if name in BROKEN:
-        raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")
-
-
 class StudyCommand(NamedTuple):
     """A composed study command line, checked."""
 
@@ -112,7 +91,8 @@ def validate(cfg) -> StudyCommand:
     plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True) if isinstance(cfg, DictConfig) else cfg
     run_cfg = {k: v for k, v in plain.items() if k not in ("hydra", "study")}
     raw = plain.get("study") or {}
-    check_study_file(str(raw.get("definition")))
+    if raw.get("definition") in BROKEN:
+        raise ConfigError("study", raw["definition"], f"its file does not parse: {BROKEN[raw['definition']]}")
     settings = settings_from_dict(run_cfg)
     section = section_from(StudySection, raw, "study")
     defn = parse_definition(section, run_cfg, settings)
@@ -150,7 +130,3 @@ APP = App(
 
 def main(argv: list[str] | None = None) -> int:
     return run(APP, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

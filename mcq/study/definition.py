@@ -27,49 +27,29 @@ from omegaconf import MISSING
 from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
 from mcq.study.search_space import SearchSpace, parse_space
 
-__all__ = ["DEFINITION_KEYS", "StudySection", "StudyDefinition", "parse_definition", "study_name"]
+__all__ = ["DEFINITION_KEYS", "StudySection", "StudyDefinition", "parse_definition", "baseline_config"]
 
 DEFINITION_KEYS = tuple("definition description n_trials seeds objective sampler pruner space baseline".split())
 
-SAMPLERS = {
-    "tpe": "optuna.samplers.TPESampler",
-    "random": "optuna.samplers.RandomSampler",
-    "grid": "optuna.samplers.GridSampler",
-    "qmc": "optuna.samplers.QMCSampler",
-    "gp": "optuna.samplers.GPSampler",
-    "cmaes": "optuna.samplers.CmaEsSampler",
-}
+SAMPLERS = {"tpe": "TPE", "random": "Random", "grid": "Grid", "qmc": "QMC", "gp": "GP", "cmaes": "CmaEs"}
+"""Short names of ``study.sampler._target_``: ``tpe`` is ``optuna.samplers.TPESampler``."""
 PRUNERS = {
-    "median": "optuna.pruners.MedianPruner",
-    "percentile": "optuna.pruners.PercentilePruner",
-    "successive_halving": "optuna.pruners.SuccessiveHalvingPruner",
-    "hyperband": "optuna.pruners.HyperbandPruner",
-    "wilcoxon": "optuna.pruners.WilcoxonPruner",
-    "none": "optuna.pruners.NopPruner",
+    "median": "Median",
+    "percentile": "Percentile",
+    "successive_halving": "SuccessiveHalving",
+    "hyperband": "Hyperband",
+    "wilcoxon": "Wilcoxon",
+    "none": "Nop",
 }
-
-
-class Statistic(StrEnum):
-    mean = "mean"
-    median = "median"
-
-
-class Metric(StrEnum):
-    episodes_to_solve = "episodes_to_solve"
-    """The streak's episodes, minimised."""
-    episodes_to_robust_solve = "episodes_to_robust_solve"
-    """Episodes to the greedy evaluations' robust solve, minimised (run.solve_rule=greedy)."""
-    final_eval_success = "final_eval_success"
-    """The last greedy evaluation's share of starts reaching the goal, maximised (run.solve_rule=none)."""
-
-
 METRICS = {
-    Metric.episodes_to_solve: ("minimize", ("streak", "none")),
-    Metric.episodes_to_robust_solve: ("minimize", ("greedy",)),
-    Metric.final_eval_success: ("maximize", ("none",)),
+    "episodes_to_solve": ("minimize", ("streak", "none")),
+    "episodes_to_robust_solve": ("minimize", ("greedy",)),
+    "final_eval_success": ("maximize", ("none",)),
 }
 """Each metric's direction, and the ``run.solve_rule`` values it can be measured under (the
 episodes to a solve need the rule that stops there; the final evaluation a run of the whole budget)."""
+Metric = StrEnum("Metric", list(METRICS))
+Statistic = StrEnum("Statistic", ["mean", "median"])
 
 
 @dataclass
@@ -88,7 +68,7 @@ class Objective(_Section):
     @property
     def evaluates(self) -> bool:
         """Whether the score needs the greedy evaluations (else trials train without them)."""
-        return self.metric != Metric.episodes_to_solve
+        return self.metric != "episodes_to_solve"
 
     def measured(self) -> dict:
         """What fingerprints hash: the metric only when not the default, and a whole penalty as an
@@ -144,17 +124,19 @@ class Algorithm:
     """A sampler or pruner as configured: picklable, built anew in every worker process."""
 
     key: str
-    """``study.sampler`` or ``study.pruner`` (for messages)."""
+    """``study.sampler`` or ``study.pruner``."""
     target: str
     kwargs: tuple[tuple[str, Any], ...]
 
     @classmethod
-    def parse(cls, key: str, raw: dict, short: dict) -> Algorithm:
+    def parse(cls, key: str, raw: dict) -> Algorithm:
+        kind = key.rpartition(".")[2]  # sampler or pruner
+        short = SAMPLERS if kind == "sampler" else PRUNERS
         raw = dict(raw)
-        target = raw.pop("_target_", next(iter(short)))
-        if not isinstance(target, str) or not target:
-            raise ConfigError(f"{key}._target_", target, f"allowed: {', '.join(short)} or a dotted class path")
-        return cls(key, short.get(target, target), tuple(sorted(raw.items())))
+        target = str(raw.pop("_target_", next(iter(short))))
+        if target in short:
+            target = f"optuna.{kind}s.{short[target]}{kind.title()}"
+        return cls(key, target, tuple(sorted(raw.items())))
 
     @property
     def seed(self) -> int:
@@ -202,7 +184,6 @@ class StudyDefinition:
     pruner: Algorithm
     space: SearchSpace
     baseline: dict = field(default_factory=dict)
-    description: str = ""
 
     @property
     def is_grid(self) -> bool:
@@ -234,18 +215,13 @@ class StudyDefinition:
     def describe_objective(self, settings: Settings) -> str:
         o = self.objective
         seeds = ",".join(map(str, self.seeds))
-        if o.metric == Metric.final_eval_success:
+        if o.metric == "final_eval_success":
             return f"{o.statistic} {o.metric} over seeds {seeds}, maximised"
         return (
             f"{o.statistic} {o.metric} over seeds {seeds}, minimised "
             f"(an unsolved seed counts run.max_episodes {settings.run.max_episodes} "
             f"+ penalty {o.unsolved_penalty:g} = {self.unsolved_value(settings):g})"
         )
-
-
-def study_name(definition: str, settings: Settings) -> str:
-    """``<definition>-<modality label>``: one study per definition and modality."""
-    return f"{definition}-{settings.modality.label}"
 
 
 def _seeds(value) -> tuple[int, ...]:
@@ -275,7 +251,7 @@ def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -
         )
     if objective.evaluates and settings.eval.every == 0:
         raise ConfigError("study.objective.metric", objective.metric, "it needs eval.every > 0 (greedy evaluations)")
-    sampler = Algorithm.parse("study.sampler", section.sampler, SAMPLERS)
+    sampler = Algorithm.parse("study.sampler", section.sampler)
     n_trials = section.n_trials
     if sampler.is_a("GridSampler"):
         for p in space.params:
@@ -288,7 +264,7 @@ def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -
     elif n_trials is None:
         raise ConfigError("study.n_trials", "null", "allowed: an integer >= 1 (null only for the grid sampler)")
     try:
-        settings_from_dict(_overlay(run_cfg, section.baseline))
+        settings_from_dict(baseline_config(run_cfg, section.baseline))
     except ConfigError as exc:
         raise ConfigError(f"study.baseline.{exc.key}", exc.value, exc.allowed) from None
     defn = StudyDefinition(
@@ -297,24 +273,17 @@ def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -
         _seeds(section.seeds),
         objective,
         sampler,
-        Algorithm.parse("study.pruner", section.pruner, PRUNERS),
+        Algorithm.parse("study.pruner", section.pruner),
         space,
         section.baseline,
-        section.description,
     )
     defn.make_sampler(sampler.seed)
     defn.make_pruner()
     return defn
 
 
-def _overlay(cfg: dict, over: dict) -> dict:
-    """``cfg`` with the nested mapping ``over`` merged in (a new dict; ``cfg`` is not changed)."""
-    out = dict(cfg)
-    for k, v in over.items():
-        out[k] = _overlay(cfg[k], v) if isinstance(v, dict) and isinstance(cfg.get(k), dict) else v
-    return out
-
-
-def baseline_config(defn: StudyDefinition, run_cfg: dict) -> dict:
+def baseline_config(run_cfg: dict, baseline: dict) -> dict:
     """The run config with the paper's fixed parameters (the definition's ``baseline`` overlay)."""
-    return _overlay(run_cfg, defn.baseline)
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.merge(run_cfg, baseline))

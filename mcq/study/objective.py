@@ -175,7 +175,7 @@ class Baseline:
 
 
 def _attr(defn: StudyDefinition, run_cfg: dict) -> str:
-    cfg = baseline_config(defn, run_cfg)
+    cfg = baseline_config(run_cfg, defn.baseline)
     payload = {
         "cfg": {k: v for k, v in cfg.items() if k != "tracking"},
         "seeds": list(defn.seeds),
@@ -196,7 +196,7 @@ def evaluate_baseline(study, defn: StudyDefinition, run_cfg: dict) -> Baseline:
     key = _attr(defn, run_cfg)
     found = study.user_attrs.get(key)
     if found is None:
-        cfg = baseline_config(defn, run_cfg)
+        cfg = baseline_config(run_cfg, defn.baseline)
         value, results = evaluate(trial_settings(cfg, defn), defn)
         found = Baseline(value, [r.to_attr() for r in results], defn.space.current(cfg)).to_attr()
         study.set_user_attr(key, found)

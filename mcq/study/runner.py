@@ -17,7 +17,7 @@ from contextlib import ExitStack
 from datetime import datetime
 
 from mcq.settings import ConfigError, Settings
-from mcq.study.definition import StudyDefinition, StudySection, study_name
+from mcq.study.definition import StudyDefinition, StudySection
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
@@ -143,7 +143,7 @@ def run_study(
     started = time.perf_counter()
     url = resolve_url(options.storage)
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
-    name = options.name or study_name(defn.definition, settings)
+    name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = None
     interrupted, problems, baseline = None, [], None
     with ExitStack() as stack:

@@ -1,26 +1,21 @@
 """The search space of a study: which run-config keys a trial sets, and over what range.
 
-A space mirrors the run config's nesting (``space.agent.alpha: {kind: float, ...}``), so a
-command line can change one bound with ``study.space.agent.alpha.high=0.5`` and a reader sees
-at once which config key is tuned. Every bound is checked against the run config's own
-validation before any trial starts: a range the agent could never run fails in one line, not
-as a hundred failed trials.
-
-``log: complement`` samples ``1 - value`` on a log scale. A decay factor or a discount matters
-through ``1 / (1 - value)`` (the episodes epsilon lasts, the steps a reward is seen ahead),
-so a plain log scale on 0.3 ... 0.9999 would almost never try the values near 1 where the
-behaviour changes most; the Optuna parameter is then named ``1-<key>``.
+A space mirrors the run config's nesting (``space.agent.alpha: {kind: float, ...}``), so one
+bound changes with ``study.space.agent.alpha.high=0.5``. Every bound is checked by the run
+config's own rules before any trial starts: a range the agent could never run is one line, not
+a hundred failed trials. ``log: complement`` samples ``1 - value`` on a log scale (Optuna name
+``1-<key>``): a decay or a discount acts through ``1 / (1 - value)``, so a plain log scale on
+0.3 ... 0.9999 would hardly ever try the values near 1 where behaviour changes most.
 """
 
 from __future__ import annotations
 
-import copy
 import itertools
 from dataclasses import dataclass, replace
 from enum import Enum, StrEnum
 from typing import Any, Optional
 
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 from mcq.settings import ConfigError, Settings, _Section, ranged, section_from, settings_from_dict
 
@@ -41,7 +36,7 @@ class Kind(StrEnum):
 
 @dataclass
 class Param(_Section):
-    """One tuned config key, as its study file gives it (checked by OmegaConf, then :func:`_param`)."""
+    """One tuned config key, as its study file gives it."""
 
     key: str = MISSING
     """Dotted config path, e.g. ``agent.alpha`` (``agent.q_init`` with ``index``)."""
@@ -99,27 +94,15 @@ class SearchSpace:
 
     def apply(self, cfg: dict, values: dict[str, Any]) -> dict:
         """A copy of ``cfg`` with each labelled value set at its key."""
-        out = copy.deepcopy(cfg)
-        for p in self.params:
-            if p.label in values:
-                *parents, last = p.key.split(".")
-                node = out
-                for part in parents:
-                    node = node[part]
-                if p.index is None:
-                    node[last] = values[p.label]
-                else:
-                    node[last] = [values[p.label] if i == p.index else v for i, v in enumerate(node[last])]
-        return out
+        out = OmegaConf.create(cfg)
+        for label, value in values.items():
+            OmegaConf.update(out, label, value)
+        return OmegaConf.to_container(out)
 
     def settings(self, base: Settings, values: dict[str, Any]) -> Settings:
-        """``base`` with each labelled value set, checked by each section's own rules.
-
-        ``dataclasses.replace`` runs every ``__post_init__`` (a section's ranges, then the
-        rules across sections), as composing the config again would, for a tenth of the cost
-        of a check through OmegaConf (~40 ms, as much as training a seed). A section gets all
-        its new values at once, so no rule sees it half changed.
-        """
+        """``base`` with each labelled value set, checked by each section's own rules: ``replace``
+        runs every ``__post_init__`` for a tenth of the ~40 ms of a check through OmegaConf (as
+        much as training a seed); a section gets all its values at once, never seen half changed."""
         changes: dict[str, dict[str, Any]] = {}
         for p in self.params:
             if p.label in values:
@@ -137,7 +120,7 @@ class SearchSpace:
 
     def current(self, cfg: dict) -> dict[str, Any]:
         """The values ``cfg`` has for the tuned keys (the paper's, for the baseline)."""
-        return {p.label: (v if p.index is None else v[p.index]) for p in self.params for v in [_get(cfg, p.key)]}
+        return {p.label: OmegaConf.select(OmegaConf.create(cfg), p.label) for p in self.params}
 
     def grid(self) -> dict[str, list]:
         """The search space of Optuna's GridSampler (every parameter categorical)."""
@@ -146,13 +129,6 @@ class SearchSpace:
     def grid_points(self) -> list[dict]:
         grid = self.grid()
         return [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
-
-
-def _get(cfg: dict, key: str):
-    node: Any = cfg
-    for part in key.split("."):
-        node = node[part]
-    return node
 
 
 def _leaves(space: dict, prefix: str = ""):
@@ -219,8 +195,7 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
         if p.kind == "int":
             p = replace(p, low=int(p.low), high=int(p.high), step=None if p.step is None else int(p.step))
         ends = [("low", p.low), ("high", p.high)]
-    # Every value the range can produce must be one the run accepts; the ends are enough
-    # because every run-config constraint is an interval.
+    # Every value of the range must be one the run accepts; the ends are enough, as every run rule is an interval.
     for field, value in ends:
         try:
             settings_from_dict(SearchSpace((p,)).apply(cfg, {p.label: value}))
@@ -230,7 +205,6 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
 
 
 def parse_space(space: Any, cfg: dict) -> SearchSpace:
-    """Validate a study's ``space`` against the run config ``cfg`` (raises :class:`ConfigError`)."""
     if not space:
         raise ConfigError("study.space", space, "allowed: a non-empty mapping of config keys to parameters")
     params = tuple(_param(key, spec, cfg) for key, spec in _leaves(space))
