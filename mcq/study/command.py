@@ -105,7 +105,7 @@ def _job(command: StudyCommand) -> int:
 
     try:
         if command.options.compare:
-            from mcq.study.comparison import compare_studies
+            from mcq.study.results import compare_studies
 
             compare_studies(command.defn, command.options, command.settings)
             return 0

@@ -135,8 +135,8 @@ def run_study(
     import optuna
 
     from mcq.study.objective import evaluate_baseline
+    from mcq.study.results import summary_table
     from mcq.study.storage import open_storage, resolve_url, shown_url
-    from mcq.study.summary import summary_table
     from mcq.study.worker import WorkerJob, counted, run_workers
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)

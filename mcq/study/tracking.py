@@ -192,7 +192,7 @@ class StudyTracking:
         import matplotlib.pyplot as plt
         from mlflow.entities import RunTag
 
-        from mcq.study.summary import best_trial, state_counts
+        from mcq.study.results import best_trial, state_counts
 
         study = self.study
         counts, best = state_counts(study), best_trial(study)
@@ -216,7 +216,7 @@ class StudyTracking:
             out["best"] = {"trial": best.number, "value": best.value, "params": values, "seeds": seeds}
         if baseline is not None:
             metrics["paper_value"] = baseline.value
-            out["paper"] = baseline.to_attr()
+            out["paper"] = baseline._asdict()
         self.run.log_metrics(metrics)
         self.client.log_batch(self.parent_id, tags=tags)
         self.client.log_text(self.parent_id, table + "\n", "summary.txt")

@@ -112,7 +112,7 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     )
     worker = f"{socket.gethostname()}:{os.getpid()}"
     study.set_user_attr(f"mcq.sampler_seed.{worker}", {"seed": seed, "from": [defn.sampler.seed, *unique]})
-    objective = TrialObjective(defn, job.run_cfg, storage, per_seed_steps=defn.pruner.is_a("WilcoxonPruner"))
+    objective = TrialObjective(defn, job.run_cfg, storage)
 
     most_errors = FAILURES_PER_TRIAL * defn.n_trials
 
