@@ -1,11 +1,9 @@
 """One invocation of a study: create or resume it, run its workers, end with its table.
 
-Re-running the same command resumes: the study is found by name in the storage and
-``n_trials`` counts its COMPLETE + PRUNED trials. A resumed study must measure the same thing
-it measured before (same run config, space, seeds, objective: its fingerprint), else the
-command refuses, since mixing two measurements in one study would make its best trial
-meaningless. Whatever ends the invocation (done, Ctrl-C, SIGTERM), the MLflow view is brought
-up to date with the storage before it exits.
+The same command again resumes: the study is found by name, and ``n_trials`` counts its
+COMPLETE + PRUNED trials. A resumed study must measure what it measured before (its
+fingerprint): two measurements in one study would make its best trial meaningless. Whatever
+ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before it exits.
 """
 
 from __future__ import annotations
@@ -22,8 +20,8 @@ from mcq.study.definition import StudyDefinition, StudySection
 __all__ = ["open_study", "fail_stale", "run_study"]
 
 STUDY_ATTR = "mcq.study"
-"""Study user attribute written once by the command that created the study, after the grid
-was queued: what it measures. Other commands wait for it before they start."""
+"""Study user attribute that its creator writes once the grid is queued: what it measures.
+Other commands wait for it before they start."""
 READY_SECONDS = 60
 
 
@@ -32,28 +30,23 @@ def _say(line: str) -> None:
 
 
 def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw: dict):
-    """(study, created): the Optuna study, created (by exactly one command) or loaded; refuses a changed one."""
+    """(study, created): created by exactly one command (Optuna guarantees it) or loaded; refuses a changed one."""
     import optuna
 
     from mcq.study.storage import shown_url
+    from mcq.study.tracking import parent_attr
 
     fingerprint = defn.fingerprint(run_cfg, raw)
     try:
-        study = optuna.create_study(study_name=name, storage=storage, direction=defn.objective.direction)
-        created = True
+        study, created = optuna.create_study(study_name=name, storage=storage, direction=defn.objective.direction), True
     except optuna.exceptions.DuplicatedStudyError:
-        study = optuna.load_study(study_name=name, storage=storage)
-        created = False
-    info = study.user_attrs.get(STUDY_ATTR)
-    deadline = time.monotonic() + READY_SECONDS
-    while info is None and not created and time.monotonic() < deadline:  # its creator is queueing the grid
-        time.sleep(0.2)
-        info = optuna.load_study(study_name=name, storage=storage).user_attrs.get(STUDY_ATTR)
+        study, created = optuna.load_study(study_name=name, storage=storage), False
+    deadline = time.monotonic() + (0 if created else READY_SECONDS)
+    while (info := study.user_attrs.get(STUDY_ATTR)) is None and time.monotonic() < deadline:
+        time.sleep(0.2)  # its creator is queueing the grid
     if info is None:  # this command created it, or its creator died before it was ready
-        if defn.is_grid:
-            grid = defn.space.grid()
-            for values in itertools.product(*grid.values()):
-                study.enqueue_trial(dict(zip(grid, values)))
+        for point in defn.space.grid_points() if defn.is_grid else ():
+            study.enqueue_trial(point)
         info = {
             "fingerprint": fingerprint,
             "definition": defn.definition,
@@ -61,7 +54,7 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
             "objective": defn.describe_objective(settings),
             "seeds": list(defn.seeds),
             "run_config": json.loads(json.dumps(run_cfg, default=str)),
-            "mlflow": _parent_attr(settings) if settings.tracking.enabled else None,
+            "mlflow": parent_attr(settings.tracking) if settings.tracking.enabled else None,
         }
         study.set_user_attr(STUDY_ATTR, info)
     elif info["fingerprint"] != fingerprint:
@@ -75,20 +68,11 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
     return study, created
 
 
-def _parent_attr(settings: Settings) -> str:
-    from mcq.study.tracking import parent_attr
-
-    return parent_attr(settings.tracking)
-
-
 def fail_stale(study, grace_seconds: int) -> None:
-    """Fail (and re-queue) stale trials: Optuna's check, plus trials that never beat.
-
-    Optuna only sees trials that recorded a heartbeat; a worker killed between asking for a
-    trial and its first beat (while the sampler samples) would leave one RUNNING forever. Its
-    objective never started either (no ``worker`` attribute): past the grace period it is
-    failed and re-queued like a stale one.
-    """
+    """Fail and re-queue stale trials: Optuna's check, plus trials that never beat. Optuna only sees
+    trials with a heartbeat; a worker killed between asking for a trial and its first beat (while
+    the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
+    attribute): past the grace period it is failed and re-queued like a stale one."""
     import optuna
     from optuna.trial import TrialState
 
@@ -109,18 +93,15 @@ def _wait_for_running(study, options: StudySection, echo) -> None:
     """Wait for trials still running elsewhere; a dead worker's goes stale after the grace period."""
     from optuna.trial import TrialState
 
-    said = False
-    while True:
+    for waited in itertools.count():
         fail_stale(study, options.grace_seconds)
-        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-        if not running:
+        if not (running := study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
             return
-        if not said:
+        if not waited:
             echo(
                 f"mcq.study: waiting for {len(running)} running trial(s) (other workers', or stale ones that "
                 f"fail after study.grace_seconds={options.grace_seconds})"
             )
-            said = True
         time.sleep(options.heartbeat_seconds)
 
 
@@ -144,8 +125,7 @@ def run_study(
     url = resolve_url(options.storage)
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or f"{defn.definition}-{settings.modality.label}"
-    tracker = None
-    interrupted, problems, baseline = None, [], None
+    tracker = interrupted = baseline = None
     with ExitStack() as stack:
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
@@ -168,13 +148,11 @@ def run_study(
         try:
             if counted(study) < defn.n_trials:
                 # the command fails stale trials too: a stopped worker's, once the others are done
-                problems = run_workers(
-                    job, options.workers, echo, open_tracking, lambda: fail_stale(study, options.grace_seconds)
-                )
+                tick = lambda: fail_stale(study, options.grace_seconds)  # noqa: E731
+                for problem in run_workers(job, options.workers, echo, open_tracking, tick):
+                    echo(f"mcq.study: {problem}")
             else:
                 open_tracking()
-            for p in problems:
-                echo(f"mcq.study: {p}")
             _wait_for_running(study, options, echo)
             if options.evaluate_baseline:
                 echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
@@ -184,8 +162,7 @@ def run_study(
         finally:
             if tracker is not None:
                 echo(f"mcq.study: {tracker.sync()} new child run(s) in MLflow")
-        ran = _finished(study) - before
-        wall = time.perf_counter() - started
+        ran, wall = _finished(study) - before, time.perf_counter() - started
         table = summary_table(study, defn, settings, baseline)
         echo(table)
         echo(f"mcq.study: {ran} trials in {wall:.1f} s ({ran / wall:.2f} trials/s) with {options.workers} worker(s)")

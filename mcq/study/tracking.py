@@ -1,18 +1,12 @@
 """MLflow as a view of the Optuna storage: one parent run per study, one nested child run per trial.
 
-The storage is the record; MLflow shows it. Workers never touch MLflow (importing it costs
-each 2 s of CPU). At the end of every invocation, and on Ctrl-C or SIGTERM, :meth:`sync`
-writes each finished trial that has no child run yet, whoever ran it (this command's
-workers, a killed worker's trial, another machine's): the sync needs no polling and no
-process ids, and running it twice adds nothing. A child is written in three calls (create
-with its tags, one batch, terminate).
-
-MLflow has no unique keys and no locks, so two commands ending at the same moment may both
-write a child for one trial. Both then keep the same one (terminated first, then the
-smallest run id) and delete the others, so that every trial ends with exactly one child.
-The parent run's id is kept in the Optuna study, per tracking store; the command that
-created the study creates the parent (Optuna lets exactly one create a study), so two
-commands starting a study together share one parent.
+The storage is the record. Workers never touch MLflow (importing it costs each 2 s of CPU); at
+the end of every invocation, and on Ctrl-C or SIGTERM, :meth:`StudyTracking.sync` writes each
+finished trial that has no child run yet, whoever ran it, so it needs no polling and no
+process ids, and running it twice adds nothing. MLflow has no unique keys or locks: two
+commands ending together may both write a child for a trial, and both then keep the same one
+(terminated first, then the smallest run id). The parent's id is kept in the study per store;
+the command that created the study (Optuna lets exactly one) creates it, the others wait for it.
 """
 
 from __future__ import annotations
@@ -28,7 +22,7 @@ from mcq.study.definition import DEFINITION_KEYS, StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
 from mcq.tracking import RunTracker, run_tags
 
-__all__ = ["mlflow_name", "parent_attr", "StudyTracking", "study_figures"]
+__all__ = ["mlflow_name", "parent_attr", "StudyTracking"]
 
 PARENT_WAIT_SECONDS = 60
 """How long a command that did not create the study waits for its creator's parent run."""
@@ -73,7 +67,10 @@ class StudyTracking:
         attr = parent_attr(self.tracking)
         run_id = study.user_attrs.get(attr)
         deadline = time.monotonic() + (0 if created else PARENT_WAIT_SECONDS)
-        while run_id is None and time.monotonic() < deadline and _creator_tracks_here(study, attr):
+        from mcq.study.runner import STUDY_ATTR
+
+        creator_tracks_here = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # its parent is coming
+        while run_id is None and time.monotonic() < deadline and creator_tracks_here:
             time.sleep(0.5)
             run_id = study.user_attrs.get(attr)
         if run_id is not None:
@@ -123,27 +120,20 @@ class StudyTracking:
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
-        with faults(self.tracking.uri, self.parent_id):
-            return self._sync()
-
-    def _sync(self) -> int:
         from optuna.trial import TrialState
 
-        have = self._children()
-        done = {n for n, runs in have.items() if any(r.info.status != "RUNNING" for r in runs)}
-        trials = self.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL))
-        written = 0
-        for t in trials:
-            if t.number not in done:
+        with faults(self.tracking.uri, self.parent_id):
+            done = {n for n, runs in self._children().items() if any(r.info.status != "RUNNING" for r in runs)}
+            states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+            new = [t for t in self.study.get_trials(deepcopy=False, states=states) if t.number not in done]
+            for t in new:
                 self._log_child(t)
-                written += 1
-        if written:
-            for runs in self._children().values():
+            for runs in self._children().values() if new else ():
                 keep = min(runs, key=lambda r: (r.info.status == "RUNNING", r.info.run_id))
                 for r in runs:
                     if r is not keep:
                         self.client.delete_run(r.info.run_id)
-        return written
+            return len(new)
 
     def _log_child(self, trial) -> None:
         from mlflow.entities import Metric, Param, RunTag
@@ -172,11 +162,10 @@ class StudyTracking:
         params = [Param(mlflow_name(k), str(v)) for k, v in self.defn.space.from_optuna(trial.params).items()]
         seeds = attrs.get(SEEDS_ATTR) or []
         metrics = [Metric("seeds_done", float(len(seeds)), ts, 0)]
+        keys = {f"seed_{self.defn.objective.metric}": "value"}
+        keys |= {f"seed_{k}": k for k in ("solved", "max_win_streak", "train_seconds")}
         for r in seeds:
-            for name, v in ((self.defn.objective.metric, r["value"]), ("solved", r["solved"])):
-                metrics.append(Metric(f"seed_{name}", float(v), ts, int(r["seed"])))
-            for name in ("max_win_streak", "train_seconds"):
-                metrics.append(Metric(f"seed_{name}", float(r[name]), ts, int(r["seed"])))
+            metrics += [Metric(name, float(r[k]), ts, int(r["seed"])) for name, k in keys.items()]
         if trial.value is not None:
             metrics.append(Metric("objective", float(trial.value), ts, 0))
         engine = [RunTag("engine", seeds[0]["engine"])] if seeds else []
@@ -184,29 +173,18 @@ class StudyTracking:
         self.client.set_terminated(run.info.run_id, status=_STATUS[state], end_time=ts)
 
     def finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
-        """The parent's final numbers, best parameters, table and Optuna's figures."""
-        with faults(self.tracking.uri, self.parent_id):
-            self._finish(table, baseline, wall, ran, figures)
-
-    def _finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
-        import matplotlib.pyplot as plt
+        """The parent's final numbers, best parameters, table and Optuna's own figures."""
+        import matplotlib
         from mlflow.entities import RunTag
 
         from mcq.study.results import best_trial, state_counts
 
-        study = self.study
+        study, parent = self.study, self.parent_id
         counts, best = state_counts(study), best_trial(study)
-        metrics = {
-            "n_complete": counts["COMPLETE"],
-            "n_pruned": counts["PRUNED"],
-            "n_failed": counts["FAIL"],
-            "n_trials": counts["COMPLETE"] + counts["PRUNED"],
-            "wall_seconds": wall,
-            "trials_run": ran,
-            "trials_per_second": ran / wall if wall > 0 else 0.0,
-        }
-        out = {"study": study.study_name}
-        tags = []
+        metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
+        metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}
+        metrics["trials_per_second"] = ran / wall if wall > 0 else 0.0
+        out, tags = {"study": study.study_name}, []
         if best is not None:
             metrics["best_value"] = best.value
             values = self.defn.space.from_optuna(best.params)
@@ -217,52 +195,30 @@ class StudyTracking:
         if baseline is not None:
             metrics["paper_value"] = baseline.value
             out["paper"] = baseline._asdict()
-        self.run.log_metrics(metrics)
-        self.client.log_batch(self.parent_id, tags=tags)
-        self.client.log_text(self.parent_id, table + "\n", "summary.txt")
-        self.client.log_text(self.parent_id, json.dumps(out, indent=2, default=str), "best.json")
-        if figures:
-            for name, fig in study_figures(study).items():
-                if isinstance(fig, Exception):
-                    self.client.set_tag(self.parent_id, f"figure_skipped.{name}", str(fig)[:500])
+        with faults(self.tracking.uri, parent):
+            self.run.log_metrics(metrics)
+            self.client.log_batch(parent, tags=tags)
+            self.client.log_text(parent, table + "\n", "summary.txt")
+            self.client.log_text(parent, json.dumps(out, indent=2, default=str), "best.json")
+            if not figures:
+                return
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            import numpy as np
+            import optuna.visualization.matplotlib as ovm
+            from matplotlib.ticker import NullFormatter
+
+            for name in ("optimization_history", "param_importances", "slice"):
+                try:
+                    axes = np.atleast_1d(getattr(ovm, f"plot_{name}")(study)).ravel()
+                except Exception as exc:  # e.g. importances need two complete trials
+                    self.client.set_tag(parent, f"figure_skipped.{name}", str(exc)[:500])
                     continue
+                for a in axes:  # a log axis labels its minor ticks too, which overlap on a narrow panel
+                    a.xaxis.set_minor_formatter(NullFormatter())
+                    a.yaxis.set_minor_formatter(NullFormatter())
+                fig = axes[0].figure
                 # tight: Optuna sizes its slice plot for its colour bar and leaves wide empty margins
-                self.client.log_figure(
-                    self.parent_id, fig, f"figures/{name}.png", save_kwargs={"bbox_inches": "tight", "dpi": 110}
-                )
+                save = {"bbox_inches": "tight", "dpi": 110}
+                self.client.log_figure(parent, fig, f"figures/{name}.png", save_kwargs=save)
                 plt.close(fig)
-
-
-def _creator_tracks_here(study, attr: str) -> bool:
-    """Whether the study's creator tracks into this store (so its parent run is on the way)."""
-    from mcq.study.runner import STUDY_ATTR
-
-    return (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr
-
-
-def study_figures(study) -> dict:
-    """Optuna's own matplotlib figures of the study, laid out tight; one that cannot be drawn yet is skipped."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import numpy as np
-    import optuna.visualization.matplotlib as ovm
-    from matplotlib.ticker import NullFormatter
-
-    out = {}
-    for name, fn in (
-        ("optimization_history", ovm.plot_optimization_history),
-        ("param_importances", ovm.plot_param_importances),
-        ("slice", ovm.plot_slice),
-    ):
-        try:
-            ax = fn(study)
-        except Exception as exc:  # e.g. importances need two complete trials
-            out[name] = exc
-            continue
-        axes = np.atleast_1d(ax).flat
-        for a in axes:  # a log axis labels its minor ticks too, which overlap on a narrow panel
-            for axis in (a.xaxis, a.yaxis):
-                axis.set_minor_formatter(NullFormatter())
-        out[name] = np.atleast_1d(ax).flat[0].figure
-    return out
