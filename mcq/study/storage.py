@@ -1,16 +1,13 @@
 """The Optuna storage a study lives in: an embedded SQLite file by default, any SQLAlchemy URL.
 
-Always Optuna's RDB storage with its heartbeat on: a running trial records a heartbeat every
-``study.heartbeat_seconds``; one silent for ``study.grace_seconds`` (its worker was killed,
-or stopped) is failed by the next worker or invocation, and Optuna's
-``RetryHeartbeatStaleTrialCallback`` queues its parameters again as a new trial, so no point
-is lost. SQLite runs in WAL mode with ``synchronous=NORMAL`` so that worker processes on one
-machine write without blocking readers and a commit costs no fsync (a crash may lose the
-last commits, never corrupt the file). PostgreSQL is the storage for several machines;
-``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick psycopg 3).
-
-A storage that cannot be reached or written is one line within seconds (:class:`StorageDown`,
-exit 1), never a driver's traceback after minutes of retries.
+Always Optuna's RDB storage with its heartbeat on: a trial silent for ``study.grace_seconds``
+(its worker was killed or stopped) is failed by the next worker or invocation, and Optuna's
+``RetryHeartbeatStaleTrialCallback`` queues its parameters again, so no point is lost. SQLite
+runs in WAL mode with ``synchronous=NORMAL``, so that workers on one machine write without
+blocking readers and a commit costs no fsync (a crash may lose the last commits, never corrupt
+the file). ``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick
+psycopg 3). A storage that cannot be reached or written is one line within seconds
+(:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries.
 """
 
 from __future__ import annotations
@@ -21,30 +18,23 @@ from pathlib import Path
 
 from mcq.settings import ConfigError
 
-__all__ = [
-    "DEFAULT_STORAGE",
-    "StorageDown",
-    "resolve_url",
-    "open_storage",
-    "experimental_once",
-    "shown_url",
-    "sqlite_path",
-]
+__all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
 
 DEFAULT_STORAGE = "sqlite:///studies/storage/optuna.db"
 """Relative to the launch folder, like MLflow's default ``sqlite:///mlflow.db``."""
-
 SUPPORTED = ("sqlite", "postgresql", "mysql")
 CONNECT_TIMEOUT_SECONDS = 5
 """How long a server may take to answer (so that a down one is reported within 15 s)."""
 SQLITE_LOCK_SECONDS = 60
-"""How long a SQLite writer waits for another process's lock (sqlite's default of 5 s is short for 2+ writers)."""
+"""How long a SQLite writer waits for another's lock (sqlite's 5 s is short for 2+ writers)."""
 
 
 class StorageDown(RuntimeError):
     """The storage is well formed but cannot be reached or written."""
 
-    def __init__(self, url: str, problem: str):
+    def __init__(self, url: str, exc: BaseException):
+        cause = getattr(exc, "orig", None) or exc
+        problem = " ".join(str(cause).split())[:300] or type(cause).__name__
         super().__init__(f"study.storage={shown_url(url)} cannot be used: {problem}")
 
 
@@ -65,8 +55,7 @@ def resolve_url(storage: str | None) -> str:
     if backend == "sqlite" and (not parsed.database or parsed.database == ":memory:"):
         raise ConfigError("study.storage", url, "an in-memory SQLite cannot be shared or resumed; " + allowed)
     if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg") is None:
-        parsed = parsed.set(drivername="postgresql+psycopg2")  # the driver mcq depends on
-        url = parsed.render_as_string(hide_password=False)
+        url = parsed.set(drivername="postgresql+psycopg2").render_as_string(hide_password=False)  # mcq's driver
     return url
 
 
@@ -85,35 +74,6 @@ def shown_url(url: str) -> str:
         return make_url(url).render_as_string(hide_password=True)
     except Exception:
         return url
-
-
-def _first_line(exc: BaseException) -> str:
-    cause = getattr(exc, "orig", None) or exc
-    text = " ".join(str(cause).split())
-    return text[:300] or type(cause).__name__
-
-
-def _engine_kwargs(url: str) -> dict:
-    if sqlite_path(url) is not None:
-        return {"connect_args": {"timeout": SQLITE_LOCK_SECONDS}}
-    return {"connect_args": {"connect_timeout": CONNECT_TIMEOUT_SECONDS}}  # psycopg2's and pymysql's keyword
-
-
-def _check_reachable(url: str) -> None:
-    """Connect once and write nothing: a down server or an unwritable file fails here, fast."""
-    import sqlalchemy
-
-    path = sqlite_path(url)
-    try:
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool, **_engine_kwargs(url))
-        with engine.connect() as conn:
-            if path is not None:
-                conn.exec_driver_sql("PRAGMA journal_mode=WAL")  # a property of the file: needs it writable
-        engine.dispose()
-    except (OSError, sqlalchemy.exc.SQLAlchemyError) as exc:
-        raise StorageDown(url, _first_line(exc)) from None
 
 
 def _retry_once():
@@ -138,13 +98,11 @@ def _retry_once():
 def experimental_once() -> None:
     """Show each of Optuna's ExperimentalWarnings once per process (a hook on ``warnings.showwarning``).
 
-    The study needs experimental features that Optuna offers no other way to: the heartbeat
-    (``heartbeat_interval``, ``fail_stale_trials``, ``RetryHeartbeatStaleTrialCallback``, whose
-    predecessor is deprecated), the WilcoxonPruner, and the matplotlib figures (the plotly ones
-    need plotly and kaleido). Python's own "once" cannot hold: it forgets what it showed
-    whenever the warning filters change, which ``study.optimize`` does before every trial
-    (a ``catch_warnings`` around its own ``fail_stale_trials``), and Hydra's checks and the
-    worker build a sampler, pruner and storage more than once per process.
+    The study needs experimental features Optuna offers no other way to (the heartbeat, the
+    WilcoxonPruner, the matplotlib figures). Python's own "once" cannot hold: it forgets what it
+    showed whenever the filters change, which ``study.optimize`` does before every trial (a
+    ``catch_warnings`` around its ``fail_stale_trials``), and a process builds a sampler,
+    pruner and storage more than once.
     """
     import warnings
 
@@ -168,30 +126,40 @@ def experimental_once() -> None:
 def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
     """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
     import optuna
-    from sqlalchemy.exc import SQLAlchemyError
+    import sqlalchemy
 
     experimental_once()
-    _check_reachable(url)
+    path = sqlite_path(url)
+    connect_args = {"timeout": SQLITE_LOCK_SECONDS} if path else {"connect_timeout": CONNECT_TIMEOUT_SECONDS}
+    try:  # connect once and write nothing: a down server or an unwritable file fails here, fast
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool, connect_args=connect_args)
+        with engine.connect() as conn:
+            if path is not None:
+                conn.exec_driver_sql("PRAGMA journal_mode=WAL")  # a property of the file: needs it writable
+        engine.dispose()
+    except (OSError, sqlalchemy.exc.SQLAlchemyError) as exc:
+        raise StorageDown(url, exc) from None
     for attempt in range(5):
         try:
             storage = optuna.storages.RDBStorage(
                 url,
-                engine_kwargs=_engine_kwargs(url),
+                engine_kwargs={"connect_args": connect_args},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
                 heartbeat_stale_trial_callback=_retry_once(),
             )
             break
-        except SQLAlchemyError as exc:
+        except sqlalchemy.exc.SQLAlchemyError as exc:
             # Two commands opening a new, empty database at once both create Optuna's tables,
             # and the loser's CREATE fails; the tables exist then, so the next attempt works.
             if attempt == 4:
-                raise StorageDown(url, _first_line(exc)) from None
+                raise StorageDown(url, exc) from None
             time.sleep(0.3 * (attempt + 1))
-    if sqlite_path(url) is not None:
-        from sqlalchemy import event
+    if path is not None:
 
-        @event.listens_for(storage.engine, "connect")
+        @sqlalchemy.event.listens_for(storage.engine, "connect")
         def _no_fsync(dbapi_conn, _record):  # per connection; WAL itself was set on the file above
             dbapi_conn.execute("PRAGMA synchronous=NORMAL")
 

@@ -1,23 +1,20 @@
 """One worker process: load the study and run Optuna's own loop, ``study.optimize``, until the budget.
 
-``study.workers=N`` starts N of these (spawned, so that none inherits another's database
-connections); with one, it runs in the command's own process. Workers share only the
-storage. Optuna does the rest: the heartbeat thread per trial, failing stale trials before
-each new one (its ``RetryHeartbeatStaleTrialCallback`` queues their parameters again),
-WAITING trials (the grid, re-runs) before sampling, and ``MaxTrialsCallback`` to stop once
-COMPLETE + PRUNED trials reach ``n_trials``. Each worker stops at its next trial boundary,
-so a study ends with at most ``workers - 1`` more trials than ``n_trials``.
-
-What Optuna cannot do is written here, each piece small:
+``study.workers=N`` starts N of these (spawned: none inherits another's database connections);
+with one, it runs in the command's own process. Optuna does the rest: the heartbeat, failing
+stale trials before each new one (the storage's ``RetryHeartbeatStaleTrialCallback`` queues
+their parameters again), WAITING trials before sampling, and ``MaxTrialsCallback`` once
+COMPLETE + PRUNED reach ``n_trials``; each worker stops at its next trial boundary, so a study
+ends with at most ``workers - 1`` trials more. What Optuna cannot do is written here, small:
 
 - the sampler's seed per process (:func:`process_seed`), recorded in the study;
-- a worker that was stopped (SIGSTOP, a suspended laptop) past the grace period finds its
-  trial failed and re-queued by another worker; Optuna's ``tell`` then raises. The worker
-  drops the stale result with one warning and goes on with the next trial;
-- Ctrl-C or SIGTERM ends the running trial as FAIL ("interrupted") and queues its
-  parameters again, as a stale trial's are, so that a grid loses no point;
-- a study whose trials all fail by their own error would never reach its budget: the
-  worker stops once :data:`FAILURES_PER_TRIAL` x ``n_trials`` trials have failed so.
+- a worker stopped (SIGSTOP, a suspended laptop) past the grace period finds its trial failed
+  and re-queued by another, and Optuna's ``tell`` raises: it drops the stale result with one
+  warning and goes on;
+- Ctrl-C or SIGTERM fails the running trial ("interrupted") and queues its parameters again,
+  as a stale trial's are, so that a grid loses no point;
+- a study whose trials all fail by their own error would never reach its budget: the worker
+  stops after :data:`FAILURES_PER_TRIAL` x ``n_trials`` of them.
 """
 
 from __future__ import annotations
@@ -38,7 +35,6 @@ from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 __all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted"]
 
 FAILURES_PER_TRIAL = 10
-"""A study gives up after this many trials per ``n_trials`` failed by their own error (a bad space)."""
 
 
 @dataclass(frozen=True)
@@ -58,11 +54,10 @@ class WorkerJob:
 def process_seed(job: WorkerJob, index: int) -> tuple[int, list[int]]:
     """The sampler seed of worker ``index`` of this command, and the values it came from.
 
-    Two processes with one seed propose the same points. The command that created the study
-    (Optuna lets exactly one create it) gives its workers the values 0, 1, ...: a fresh
-    one-process study is reproducible. Any other process (a resume, a second command started
-    at the same moment, another machine) adds its host, process id and start time, which no
-    other process shares.
+    Two processes with one seed propose the same points. The study's creator (exactly one)
+    gives its workers 0, 1, ...: a fresh one-process study is reproducible. Any other process
+    (a resume, a second command started at the same moment, another machine) adds its host,
+    process id and start time, which no other process shares.
     """
     unique = [index] if job.creator else [index, zlib.crc32(socket.gethostname().encode()), os.getpid(), time.time_ns()]
     seed = int(np.random.SeedSequence([job.definition.sampler.seed, *unique]).generate_state(1)[0])
@@ -79,8 +74,8 @@ def counted(study) -> int:
 def _own_errors(study) -> int:
     from optuna.trial import TrialState
 
-    failed = study.get_trials(deepcopy=False, states=(TrialState.FAIL,))
-    return sum(1 for t in failed if t.user_attrs.get(ERROR_ATTR) and not t.user_attrs[ERROR_ATTR].startswith("interr"))
+    errors = [t.user_attrs.get(ERROR_ATTR) for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))]
+    return sum(1 for e in errors if e and not e.startswith("interr"))
 
 
 def _line(study_name: str, t) -> str:
@@ -102,48 +97,41 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
 
     from mcq.study.storage import open_storage
 
-    # The line per trial below replaces Optuna's own (a failed trial's would add a traceback).
-    optuna.logging.set_verbosity(optuna.logging.ERROR)
-    defn = job.definition
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # the line per trial replaces Optuna's (and its traceback)
+    defn, most_errors = job.definition, FAILURES_PER_TRIAL * job.definition.n_trials
     storage = open_storage(job.storage_url, job.heartbeat_seconds, job.grace_seconds)
     seed, unique = process_seed(job, index)
-    study = optuna.load_study(
-        study_name=job.study_name, storage=storage, sampler=defn.make_sampler(seed), pruner=defn.make_pruner()
-    )
+    sampler, pruner = defn.make_sampler(seed), defn.make_pruner()
+    study = optuna.load_study(study_name=job.study_name, storage=storage, sampler=sampler, pruner=pruner)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     study.set_user_attr(f"mcq.sampler_seed.{worker}", {"seed": seed, "from": [defn.sampler.seed, *unique]})
     objective = TrialObjective(defn, job.run_cfg, storage)
 
-    most_errors = FAILURES_PER_TRIAL * defn.n_trials
-
-    def stop_on_own_errors(study, trial) -> None:
-        if trial.state == TrialState.FAIL and _own_errors(study) >= most_errors:
-            echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
-            study.stop()
-
     def grid_done(study) -> bool:  # every point was queued at creation: nothing left to sample
         return defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
 
-    def stop_at_end_of_grid(study, trial) -> None:
+    def after_trial(study, trial) -> None:
+        echo(_line(job.study_name, trial))
+        if trial.state == TrialState.FAIL and _own_errors(study) >= most_errors:
+            echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
+            study.stop()
         if grid_done(study):
             study.stop()
 
-    callbacks = [
-        MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED)),
-        stop_at_end_of_grid,
-        stop_on_own_errors,
-        lambda study, trial: echo(_line(job.study_name, trial)),
-    ]
+    budget = MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED))
     while counted(study) < defn.n_trials and _own_errors(study) < most_errors and not grid_done(study):
         try:
-            study.optimize(objective, catch=(Exception,), callbacks=callbacks)
+            study.optimize(objective, catch=(Exception,), callbacks=[budget, after_trial])
             return
-        except KeyboardInterrupt:
-            _requeue_interrupted(study, storage, objective.trial_id)
-            raise
-        except Exception:
+        except (KeyboardInterrupt, Exception) as exc:
             trial = storage.get_trial(objective.trial_id) if objective.trial_id is not None else None
-            if trial is None or trial.state != TrialState.FAIL or trial.user_attrs.get(ERROR_ATTR):
+            failed = trial is not None and trial.state == TrialState.FAIL
+            error = (trial.user_attrs.get(ERROR_ATTR) or "") if trial is not None else ""
+            if isinstance(exc, KeyboardInterrupt):
+                if failed and error.startswith("interr"):
+                    storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as for a stale one
+                raise
+            if not failed or error:
                 raise
             echo(
                 f"mcq.study: warning: {job.study_name} trial {trial.number} went stale while this worker was "
@@ -151,15 +139,6 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
                 "a new trial re-runs its parameters"
             )
             objective.trial_id = None
-
-
-def _requeue_interrupted(study, storage, trial_id: int | None) -> None:
-    """Queue an interrupted trial's parameters again, with the callback that re-runs stale ones."""
-    if trial_id is None:
-        return
-    trial = storage.get_trial(trial_id)
-    if trial.state.name == "FAIL" and str(trial.user_attrs.get(ERROR_ATTR, "")).startswith("interrupted"):
-        storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as for a stale trial
 
 
 def _process_main(job: WorkerJob, index: int) -> None:
@@ -179,12 +158,13 @@ def _process_main(job: WorkerJob, index: int) -> None:
 def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) -> list[str]:
     """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
 
-    ``on_start()`` runs once the worker processes are starting (or before the in-process
-    worker), so that this process's own set-up overlaps their start-up; ``tick()`` runs every
-    heartbeat while worker processes run. SIGINT reaches the
-    workers from the terminal itself; SIGTERM sent to this command alone is passed on to them.
-    Either way this raises KeyboardInterrupt once every worker has ended.
+    ``on_start()`` runs while the worker processes start, so that this process's own set-up
+    overlaps theirs; ``tick()`` every heartbeat while they run. SIGINT reaches the workers from
+    the terminal itself; a SIGTERM sent to this command alone is passed on to them. Either way
+    this raises KeyboardInterrupt once every worker has ended.
     """
+    import multiprocessing as mp
+
     from mcq import signals
 
     if n == 1:
@@ -192,20 +172,15 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
             on_start()
         run_worker(job, 0, echo)
         return []
-    import multiprocessing as mp
-
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in signals.HANDLED}
-
-    ctx = mp.get_context("spawn")
-    procs = [ctx.Process(target=_process_main, args=(job, i), name=f"mcq-study-worker-{i}") for i in range(n)]
+    procs = [mp.get_context("spawn").Process(target=_process_main, args=(job, i)) for i in range(n)]
 
     def on_signal(signum, frame):
         stop.append(signum)
-        if signum == signal.SIGTERM:
-            for p in procs:
-                if p.pid and p.exitcode is None:
-                    os.kill(p.pid, signal.SIGTERM)
+        for p in procs if signum == signal.SIGTERM else ():
+            if p.pid and p.exitcode is None:
+                os.kill(p.pid, signal.SIGTERM)
 
     for s in old:
         signal.signal(s, on_signal)
