@@ -144,8 +144,15 @@ class Algorithm:
 
     @functools.cached_property
     def cls(self) -> type:
-        """The class (cached: Hydra's instantiate costs milliseconds, and is_grid is asked every trial)."""
-        return self._partial().func
+        from hydra.utils import get_class
+
+        try:
+            return get_class(self.target)
+        except (ImportError, ValueError):
+            short = SAMPLERS if self.key.endswith("sampler") else PRUNERS
+            raise ConfigError(
+                f"{self.key}._target_", self.target, f"not an importable class; short names: {', '.join(short)}"
+            ) from None
 
     @property
     def name(self) -> str:
@@ -154,23 +161,14 @@ class Algorithm:
     def is_a(self, class_name: str) -> bool:
         return any(c.__name__ == class_name for c in self.cls.__mro__)
 
-    def _partial(self):
+    def build(self, **study_given):
+        """The Optuna object (through Hydra: a keyword may be an object of its own, given by ``_target_``)."""
         from hydra.errors import InstantiationException
         from hydra.utils import instantiate
 
         try:
-            return instantiate({"_target_": self.target, "_partial_": True, **dict(self.kwargs)})
-        except InstantiationException:
-            short = SAMPLERS if self.key.endswith("sampler") else PRUNERS
-            raise ConfigError(
-                f"{self.key}._target_", self.target, f"not an importable class; short names: {', '.join(short)}"
-            ) from None
-
-    def build(self, **study_given):
-        """The Optuna object; ``study_given`` (seed, search_space, ...) overrides the configured keywords."""
-        try:
-            return self._partial()(**study_given)
-        except (TypeError, ValueError, ImportError) as exc:
+            return instantiate({"_target_": self.target, **dict(self.kwargs), **study_given})
+        except InstantiationException as exc:
             raise ConfigError(self.key, dict(self.kwargs), f"{self.name} refused them: {exc}") from None
 
 
