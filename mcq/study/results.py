@@ -13,7 +13,7 @@ from mcq.settings import ConfigError, Settings
 from mcq.study.definition import StudyDefinition, StudySection
 from mcq.study.objective import SEEDS_ATTR, latest_baseline
 
-__all__ = ["state_counts", "best_trial", "summary_table", "compare_studies"]
+__all__ = ["state_counts", "counted", "best_trial", "summary_table", "compare_studies"]
 
 
 def fmt(v) -> str:
@@ -22,6 +22,12 @@ def fmt(v) -> str:
 
 def state_counts(study) -> Counter:
     return Counter(t.state.name for t in study.get_trials(deepcopy=False))
+
+
+def counted(study, states=("COMPLETE", "PRUNED")) -> int:
+    """Trials that count towards ``n_trials`` (or in ``states``)."""
+    counts = state_counts(study)
+    return sum(counts[s] for s in states)
 
 
 def best_trial(study):
@@ -47,42 +53,40 @@ def _solved_text(results) -> str:
     return f"{sum(1 for r in results if r['solved'])}/{len(results)}" if results else "-"
 
 
-def summary_table(study, defn: StudyDefinition, settings: Settings, baseline=None) -> str:
-    c, best = state_counts(study), best_trial(study)
+class StudyResult:
+    """A study's counts and best trial (its config values and seeds), and the paper's baseline beside it."""
+
+    def __init__(self, study, defn: StudyDefinition, baseline=None):
+        self.study, self.counts, self.best, self.baseline = study, state_counts(study), best_trial(study), baseline
+        self.value = self.best.value if self.best else None
+        self.params = defn.space.from_optuna(self.best.params) if self.best else {}
+        self.seeds = (self.best.user_attrs.get(SEEDS_ATTR) or []) if self.best else []
+
+
+def summary_table(r: StudyResult, defn: StudyDefinition, settings: Settings) -> str:
+    c, best, paper = r.counts, r.best, r.baseline
     head = (
-        f"study {study.study_name}: {c['COMPLETE'] + c['PRUNED']} of {defn.n_trials} trials "
+        f"study {r.study.study_name}: {c['COMPLETE'] + c['PRUNED']} of {defn.n_trials} trials "
         f"({c['COMPLETE']} complete, {c['PRUNED']} pruned; besides them {c['FAIL']} failed"
         + (f", {c['RUNNING']} running" if c["RUNNING"] else "")
         + (f", {c['WAITING']} queued" if c["WAITING"] else "")
         + f"), modality {settings.modality.label}\nobjective: {defn.describe_objective(settings)}\n"
     )
-    best_vals = defn.space.from_optuna(best.params) if best else {}
-    paper_vals = baseline.values if baseline else {}
-    best_seeds = (best.user_attrs.get(SEEDS_ATTR) or []) if best else []
-    paper_seeds = baseline.seeds if baseline else []
+    paper_vals, paper_seeds = (paper.values, paper.seeds) if paper else ({}, [])
     rows = [["", "searched", f"best (trial {best.number})" if best else "best (none complete)", "paper"]]
     rows += [
-        [p.label, p.describe(), fmt(best_vals.get(p.label, "-")), fmt(paper_vals.get(p.label, "-"))]
+        [p.label, p.describe(), fmt(r.params.get(p.label, "-")), fmt(paper_vals.get(p.label, "-"))]
         for p in defn.space.params
     ]
     rows += [
-        ["objective", "", fmt(best.value) if best else "-", fmt(baseline.value) if baseline else "not evaluated"],
-        ["per seed", ",".join(map(str, defn.seeds)), _seeds_text(best_seeds), _seeds_text(paper_seeds)],
-        ["seeds solved", "", _solved_text(best_seeds), _solved_text(paper_seeds)],
+        ["objective", "", fmt(best.value) if best else "-", fmt(paper.value) if paper else "not evaluated"],
+        ["per seed", ",".join(map(str, defn.seeds)), _seeds_text(r.seeds), _seeds_text(paper_seeds)],
+        ["seeds solved", "", _solved_text(r.seeds), _solved_text(paper_seeds)],
     ]
     return head + "\n".join(_table(rows))
 
 
-class ModalityBest:
-    def __init__(self, modality: str, study, defn: StudyDefinition):
-        self.modality, self.study, self.counts, self.best = modality, study, state_counts(study), best_trial(study)
-        self.value = self.best.value if self.best else None
-        self.params = defn.space.from_optuna(self.best.params) if self.best else {}
-        self.seeds = (self.best.user_attrs.get(SEEDS_ATTR) or []) if self.best else []
-        self.baseline = latest_baseline(study)
-
-
-def _load_bests(options: StudySection, defn: StudyDefinition) -> list[ModalityBest]:
+def _load_bests(options: StudySection, defn: StudyDefinition) -> dict[str, StudyResult]:
     import optuna
 
     from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
@@ -93,24 +97,25 @@ def _load_bests(options: StudySection, defn: StudyDefinition) -> list[ModalityBe
         raise ConfigError("study.storage", url, f"no study storage at {path}; run the studies first")
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     names = set(optuna.get_all_study_names(storage))
-    out = []
+    out = {}
     for m in options.compare:
         name = f"{defn.definition}-{m}"
         if name not in names:
             there = ", ".join(sorted(names)) or "none"
             raise ConfigError("study.compare", m, f"no study '{name}' in {shown_url(url)}; studies there: {there}")
-        out.append(ModalityBest(m, optuna.load_study(study_name=name, storage=storage), defn))
+        study = optuna.load_study(study_name=name, storage=storage)
+        out[m] = StudyResult(study, defn, latest_baseline(study))
     return out
 
 
-def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
+def comparison_table(bests: dict[str, StudyResult], defn: StudyDefinition) -> str:
     labels = [p.label for p in defn.space.params]
     rows = [["modality", "trials c/p/f", "best", "paper", "best/paper", "solved", "paper solved", *labels]]
-    for b in bests:
+    for m, b in bests.items():
         c, paper = b.counts, b.baseline.value if b.baseline else None
         rows.append(
             [
-                b.modality,
+                m,
                 f"{c['COMPLETE']}/{c['PRUNED']}/{c['FAIL']}",
                 fmt(b.value) if b.value is not None else "-",
                 fmt(paper) if paper is not None else "-",
@@ -120,13 +125,13 @@ def comparison_table(bests: list[ModalityBest], defn: StudyDefinition) -> str:
                 *(fmt(b.params.get(k, "-")) for k in labels),
             ]
         )
-    objectives = [f"  {b.modality}: {(b.study.user_attrs.get('mcq.study') or {}).get('objective')}" for b in bests]
+    objectives = [f"  {m}: {(b.study.user_attrs.get('mcq.study') or {}).get('objective')}" for m, b in bests.items()]
     title = f"comparison of '{defn.definition}' studies: best trial vs the paper's shared fixed parameters"
     title += " on the same seeds"
     return "\n".join([title, *objectives, *_table(rows)])
 
 
-def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
+def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -136,16 +141,11 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
 
     fig, (ax, hist) = plt.subplots(1, 2, figsize=(13, 5))
     w = 0.38
-    for i, b in enumerate(bests):
+    for i, (m, b) in enumerate(bests.items()):
+        paper = b.baseline or (None, [], {})
         for x, value, seeds, colour, label in (
             (i - w / 2, b.value, b.seeds, "tab:blue", "tuned (best trial)"),
-            (
-                i + w / 2,
-                b.baseline and b.baseline.value,
-                b.baseline and b.baseline.seeds,
-                "tab:grey",
-                "paper's parameters",
-            ),
+            (i + w / 2, paper[0], paper[1], "tab:grey", "paper's parameters"),
         ):
             if value is not None:
                 ax.bar(x, value, w, color=colour, label=label if i == 0 else None)
@@ -154,8 +154,8 @@ def comparison_figure(bests: list[ModalityBest], defn: StudyDefinition):
         done = sorted(b.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
         if done:
             best_so_far = np.minimum.accumulate([t.value for t in done])
-            hist.step([t.number for t in done], best_so_far, where="post", label=b.modality)
-    ax.set_xticks(np.arange(len(bests)), [b.modality for b in bests])
+            hist.step([t.number for t in done], best_so_far, where="post", label=m)
+    ax.set_xticks(np.arange(len(bests)), list(bests))
     ax.set_ylabel(f"{defn.objective.statistic} {defn.objective.metric} (dots: seeds)")
     ax.set_title("each modality tuned on its own vs the paper's shared parameters")
     ax.legend()
@@ -184,11 +184,11 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
         "study.definition": defn.definition,
         "optuna.storage": shown_url(resolve_url(options.storage)),
         "modalities": ",".join(options.compare),
-        "optuna.studies": ",".join(b.study.study_name for b in bests),
+        "optuna.studies": ",".join(b.study.study_name for b in bests.values()),
     }
     with RunTracker(settings.tracking, f"compare-{defn.definition}", {}, tags) as run:
-        metrics = {mlflow_name(f"best_value.{b.modality}"): b.value for b in bests if b.value is not None}
-        metrics |= {mlflow_name(f"paper_value.{b.modality}"): b.baseline.value for b in bests if b.baseline}
+        metrics = {mlflow_name(f"best_value.{m}"): b.value for m, b in bests.items() if b.value is not None}
+        metrics |= {mlflow_name(f"paper_value.{m}"): b.baseline.value for m, b in bests.items() if b.baseline}
         run.log_metrics(metrics)
         run.client.log_text(run.run_id, table + "\n", "comparison.txt")
         fig = comparison_figure(bests, defn)

@@ -23,6 +23,7 @@ STUDY_ATTR = "mcq.study"
 """Study user attribute that its creator writes once the grid is queued: what it measures.
 Other commands wait for it before they start."""
 READY_SECONDS = 60
+FINISHED = ("COMPLETE", "PRUNED", "FAIL")
 
 
 def _say(line: str) -> None:
@@ -105,10 +106,6 @@ def _wait_for_running(study, options: StudySection, echo) -> None:
         time.sleep(options.heartbeat_seconds)
 
 
-def _finished(study) -> int:
-    return sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
-
-
 def run_study(
     run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=_say
 ) -> int:
@@ -116,9 +113,9 @@ def run_study(
     import optuna
 
     from mcq.study.objective import evaluate_baseline
-    from mcq.study.results import summary_table
+    from mcq.study.results import StudyResult, counted, summary_table
     from mcq.study.storage import open_storage, resolve_url, shown_url
-    from mcq.study.worker import WorkerJob, counted, run_workers
+    from mcq.study.worker import WorkerJob, run_workers
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     started = time.perf_counter()
@@ -129,7 +126,7 @@ def run_study(
     with ExitStack() as stack:
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
-        before = _finished(study)
+        before = counted(study, FINISHED)
         echo(
             f"mcq.study: {name}: {counted(study)} of {defn.n_trials} trials in {shown_url(url)}; "
             f"{options.workers} worker(s) run until COMPLETE + PRUNED reach {defn.n_trials}"
@@ -162,12 +159,13 @@ def run_study(
         finally:
             if tracker is not None:
                 echo(f"mcq.study: {tracker.sync()} new child run(s) in MLflow")
-        ran, wall = _finished(study) - before, time.perf_counter() - started
-        table = summary_table(study, defn, settings, baseline)
+        ran, wall = counted(study, FINISHED) - before, time.perf_counter() - started
+        result = StudyResult(study, defn, baseline)
+        table = summary_table(result, defn, settings)
         echo(table)
         echo(f"mcq.study: {ran} trials in {wall:.1f} s ({ran / wall:.2f} trials/s) with {options.workers} worker(s)")
         if tracker is not None:
-            tracker.finish(table, baseline, wall, ran, figures=settings.tracking.figures and interrupted is None)
+            tracker.finish(table, result, wall, ran, figures=settings.tracking.figures and interrupted is None)
         if interrupted is not None:
             echo("mcq.study: finished trials are kept: re-run the same command to resume")
             raise interrupted

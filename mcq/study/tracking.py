@@ -172,29 +172,24 @@ class StudyTracking:
         self.client.log_batch(run.info.run_id, metrics=metrics, params=params, tags=engine)
         self.client.set_terminated(run.info.run_id, status=_STATUS[state], end_time=ts)
 
-    def finish(self, table: str, baseline, wall: float, ran: int, figures: bool) -> None:
+    def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
         import matplotlib
         from mlflow.entities import RunTag
 
-        from mcq.study.results import best_trial, state_counts
-
-        study, parent = self.study, self.parent_id
-        counts, best = state_counts(study), best_trial(study)
+        study, parent, counts, best = self.study, self.parent_id, result.counts, result.best
         metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
         metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}
         metrics["trials_per_second"] = ran / wall if wall > 0 else 0.0
         out, tags = {"study": study.study_name}, []
         if best is not None:
             metrics["best_value"] = best.value
-            values = self.defn.space.from_optuna(best.params)
             tags = [RunTag("best_trial", str(best.number))]
-            tags += [RunTag(mlflow_name(f"best.{k}"), str(v)) for k, v in values.items()]
-            seeds = best.user_attrs.get(SEEDS_ATTR) or []
-            out["best"] = {"trial": best.number, "value": best.value, "params": values, "seeds": seeds}
-        if baseline is not None:
-            metrics["paper_value"] = baseline.value
-            out["paper"] = baseline._asdict()
+            tags += [RunTag(mlflow_name(f"best.{k}"), str(v)) for k, v in result.params.items()]
+            out["best"] = {"trial": best.number, "value": best.value, "params": result.params, "seeds": result.seeds}
+        if result.baseline is not None:
+            metrics["paper_value"] = result.baseline.value
+            out["paper"] = result.baseline._asdict()
         with faults(self.tracking.uri, parent):
             self.run.log_metrics(metrics)
             self.client.log_batch(parent, tags=tags)

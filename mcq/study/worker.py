@@ -31,8 +31,9 @@ import numpy as np
 
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
+from mcq.study.results import counted
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "counted"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers"]
 
 FAILURES_PER_TRIAL = 10
 
@@ -62,13 +63,6 @@ def process_seed(job: WorkerJob, index: int) -> tuple[int, list[int]]:
     unique = [index] if job.creator else [index, zlib.crc32(socket.gethostname().encode()), os.getpid(), time.time_ns()]
     seed = int(np.random.SeedSequence([job.definition.sampler.seed, *unique]).generate_state(1)[0])
     return seed, unique
-
-
-def counted(study) -> int:
-    """Trials that count towards ``n_trials``."""
-    from optuna.trial import TrialState
-
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
 
 
 def _own_errors(study) -> int:
