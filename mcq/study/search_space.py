@@ -28,10 +28,7 @@ _NOT_TUNABLE = {
 }
 
 
-class Kind(StrEnum):
-    float = "float"
-    int = "int"
-    categorical = "categorical"
+Kind = StrEnum("Kind", ["float", "int", "categorical"])
 
 
 @dataclass

@@ -16,6 +16,8 @@ import importlib.util
 import time
 from pathlib import Path
 
+import optuna
+
 from mcq.settings import ConfigError
 
 __all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
@@ -76,23 +78,16 @@ def shown_url(url: str) -> str:
         return url
 
 
-def _retry_once():
-    """Optuna's ``RetryHeartbeatStaleTrialCallback``, skipping a trial another process queued again already.
+class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
+    """Optuna's re-run of a stale trial, skipping one that another process has queued again already:
+    SQLite ignores Optuna's ``SELECT ... FOR UPDATE``, so two processes checking at one moment may
+    both fail the same trial and both queue it (serialising every SQLite transaction instead would
+    let one stopped worker holding the lock stall the whole study)."""
 
-    SQLite ignores Optuna's ``SELECT ... FOR UPDATE``, so two processes checking for stale
-    trials at one moment may both fail the same one and both queue it: a point run twice.
-    (Serialising every SQLite transaction instead would let one stopped worker that holds
-    the lock stall the whole study.)
-    """
-    import optuna
-
-    class RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
-        def __call__(self, study, trial) -> None:
-            queued = study.get_trials(deepcopy=False)
-            if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
-                super().__call__(study, trial)
-
-    return RetryOnce()
+    def __call__(self, study, trial) -> None:
+        queued = study.get_trials(deepcopy=False)
+        if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
+            super().__call__(study, trial)
 
 
 def experimental_once() -> None:
@@ -125,7 +120,6 @@ def experimental_once() -> None:
 
 def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
     """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
-    import optuna
     import sqlalchemy
 
     experimental_once()
@@ -148,7 +142,7 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
                 engine_kwargs={"connect_args": connect_args},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
-                heartbeat_stale_trial_callback=_retry_once(),
+                heartbeat_stale_trial_callback=_RetryOnce(),
             )
             break
         except sqlalchemy.exc.SQLAlchemyError as exc:
