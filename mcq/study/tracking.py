@@ -174,7 +174,6 @@ class StudyTracking:
 
     def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
-        import matplotlib
         from mlflow.entities import RunTag
 
         study, parent, counts, best = self.study, self.parent_id, result.counts, result.best
@@ -197,6 +196,8 @@ class StudyTracking:
             self.client.log_text(parent, json.dumps(out, indent=2, default=str), "best.json")
             if not figures:
                 return
+            import matplotlib  # only now: with pyplot it costs an invocation about a second
+
             matplotlib.use("Agg")
             import matplotlib.pyplot as plt
             import numpy as np
