@@ -10,6 +10,7 @@ MLflow child run per finished trial.
 from __future__ import annotations
 
 import os
+import sqlite3
 import time
 
 import pytest
@@ -146,6 +147,29 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     )
 
 
+def stop_outside_a_write(pid: int, db, attempts: int = 20) -> None:
+    """SIGSTOP ``pid`` at a moment it holds no SQLite write lock.
+
+    Its heartbeat thread writes every second, so a stop may land inside that write; the one
+    write lock of the file would then stall every other worker (another fault than the one
+    tested). A write transaction opened here proves the lock free, else the process runs on
+    briefly and is stopped again.
+    """
+    for _ in range(attempts):
+        os.kill(pid, signal.SIGSTOP)
+        conn = sqlite3.connect(db, timeout=1.0, isolation_level=None)
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("ROLLBACK")
+            return
+        except sqlite3.OperationalError:
+            os.kill(pid, signal.SIGCONT)
+            time.sleep(0.1)
+        finally:
+            conn.close()
+    raise AssertionError(f"process {pid} held the write lock of {db} at each of {attempts} stops")
+
+
 def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
     args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW, "run.max_episodes=150")
@@ -161,7 +185,7 @@ def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp
         # stopped inside a write holds the one write lock, and the study waits for it
         wait_for(lambda: _training(url, victim), 60, "the worker in its trial's second seed", proc)
         time.sleep(0.4)  # past the writes that follow a seed, into the next seed's training
-        os.kill(victim, signal.SIGSTOP)
+        stop_outside_a_write(victim, tmp_path / "optuna.db")
         wait_for(lambda: any(t.state.name == "FAIL" for t in trials(url)), 60, "the other worker failing it as stale")
         time.sleep(1)
         os.kill(victim, signal.SIGCONT)
