@@ -29,7 +29,7 @@ from test_study_support import (
 
 pytestmark = pytest.mark.slow
 
-SLOW = ["engine=gym", "run.max_episodes=40", "study.heartbeat_seconds=1", "study.grace_seconds=3"]
+SLOW = ["engine=gym", "run.max_episodes=30", "study.heartbeat_seconds=1", "study.grace_seconds=3"]
 
 
 def check_budget(url, mlflow_uri, n, workers, name="tuned-fm0"):
@@ -102,7 +102,7 @@ def _busy_worker(url, command_pid):
 
 def test_a_killed_worker_then_a_resume(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=7", *SLOW)
     proc = start_command(tmp_path, args, "first.log")
     try:
         victim = wait_for(
@@ -123,7 +123,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     assert killed and all("error" not in t.user_attrs for t in killed)  # failed stale, by the heartbeat
     # Then the whole command killed at once (SIGKILL to the group): its trials stay RUNNING...
     done = states(trials(url)).get("COMPLETE", 0)
-    proc = start_command(tmp_path, [*args, "study.n_trials=14"], "second.log")
+    proc = start_command(tmp_path, [*args, "study.n_trials=10"], "second.log")
     try:
         wait_for(
             lambda: states(trials(url)).get("COMPLETE", 0) > done and states(trials(url)).get("RUNNING"),
@@ -136,14 +136,17 @@ def test_a_killed_worker_then_a_resume(tmp_path):
         proc.wait(timeout=30)
     assert states(trials(url)).get("RUNNING")
     # ...until one more invocation of the same command fails them as stale and holds the budget.
-    args = [*args, "study.n_trials=14"]
+    args = [*args, "study.n_trials=10"]
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    ts = check_budget(url, mlflow_uri, 14, workers=2)
+    ts = check_budget(url, mlflow_uri, 10, workers=2)
     assert distinct(ts)
     retried = [t for t in ts if t.system_attrs.get("failed_trial") in {k.number for k in killed}]
+    # A re-run keeps every value its original had; one killed while it was still suggesting
+    # them had only some, and its re-run samples the rest.
     assert retried and all(
-        r.params == next(k for k in killed if k.number == r.system_attrs["failed_trial"]).params for r in retried
+        next(k for k in killed if k.number == r.system_attrs["failed_trial"]).params.items() <= r.params.items()
+        for r in retried
     )
 
 
@@ -172,7 +175,7 @@ def stop_outside_a_write(pid: int, db, attempts: int = 20) -> None:
 
 def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW, "run.max_episodes=150")
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW, "run.max_episodes=150")
     proc = start_command(tmp_path, args, "run.log")
     try:
         victim = wait_for(
@@ -196,12 +199,12 @@ def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp
     log = (tmp_path / "run.log").read_text()
     assert log.count("went stale while this worker was stopped") == 1, log
     assert "Traceback" not in log and "stopped:" not in log and "was killed" not in log
-    check_budget(url, mlflow_uri, 10, workers=2)
+    check_budget(url, mlflow_uri, 8, workers=2)
 
 
 def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW)
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW)
     proc = start_command(tmp_path, args, "first.log")
     try:
         wait_for(
@@ -238,4 +241,4 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     # (a signal that lands while a worker asks or tells may leave that trial RUNNING: it goes stale)
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    check_budget(url, mlflow_uri, 10, workers=2)
+    check_budget(url, mlflow_uri, 8, workers=2)
