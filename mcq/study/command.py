@@ -1,41 +1,24 @@
 """``python -m mcq.study study=<name> modality=<fm> [overrides]``: run, resume or compare studies.
 
-A Hydra app on the shared entry path (:mod:`mcq.entry`), like ``python -m mcq``: Hydra
-composes ``conf/study_config.yaml``, the run's own config groups (so ``modality=fm3``,
-``agent.gamma=0.99`` or ``run.max_episodes=2000`` mean what they mean for ``python -m mcq``)
-plus a study definition from ``studies/`` under ``study``. A study is one long job in the
-launch folder; ``--help`` is the config's help template.
-
-The definitions live in ``studies/``, beside ``conf/`` rather than in it, because a
-definition is an experiment, not a building block of a run; registering each file in
-Hydra's ConfigStore as an option of the group ``study`` lets ``study=<name>`` select one and
-``study.<key>=...`` override any of its keys like any other config value (the file's name
-is recorded as ``study.definition``). A file that does not parse is registered empty and
-remembered with its error, so that only the study it defines fails (naming the file and
-line) while the others and ``--help`` (which marks it broken) still work.
-
-The options of one invocation (:class:`StudyOptions`: storage, workers, ...) change nothing a
-trial measures, so a study can be resumed with other options (more workers, another
-machine) and stay one study; their defaults live in ``conf/study_config.yaml`` only.
-
-Everything is checked before anything is created; bad input prints one line naming the
-key, the value and what is allowed. Exit codes: 0 done, 1 the storage is down or the study
-fell short of ``n_trials``, 2 bad input, 130 Ctrl-C and 143 SIGTERM (finished trials kept;
-re-run the same command to resume).
+A Hydra app on the shared entry path (:mod:`mcq.entry`): ``conf/study_config.yaml`` composes a
+run's config groups (``modality=fm3`` means what it means for ``python -m mcq``) plus a study
+definition under ``study``. The definitions live in ``studies/``, beside ``conf/``, because a
+definition is an experiment, not a building block of a run; each file is registered as an option
+of the ConfigStore group ``study``, so ``study.<key>=...`` overrides it like any config value. A
+file that does not parse is registered empty with its error, so that only its own study fails
+(naming file and line) while the others and ``--help`` still work. Exit codes: 0 done, 1 the
+storage is down or the study fell short of ``n_trials``, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
 """
 
 from __future__ import annotations
 
-import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
 from mcq.settings import ConfigError, Settings
-from mcq.study.typed import build, rule
 
-__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "StudyOptions", "main", "validate", "study_names"]
+__all__ = ["APP", "STUDIES_DIR", "StudyCommand", "main", "validate", "study_names"]
 
 EXIT_STORAGE_DOWN = 1
 
@@ -82,41 +65,6 @@ def register_studies(folder: Path | None = None) -> None:
     OPTION_NOTES["study"] = {name: f"broken: {error}" for name, error in BROKEN.items()}
 
 
-def check_study_file(name: str) -> None:
-    """Raise the one-line error of the chosen study when its file is broken."""
-    if name in BROKEN:
-        raise ConfigError("study", name, f"its file does not parse: {BROKEN[name]}")
-
-
-@dataclass(frozen=True)
-class StudyOptions:
-    name: str | None = rule("a non-empty name, or null for <definition>-<modality>", lambda v: bool(v.strip()))
-    storage: str | None = rule("a SQLAlchemy URL, or null for the embedded SQLite file", lambda v: bool(v))
-    workers: int = rule("an integer >= 1 (worker processes on this machine)", lambda v: v >= 1)
-    heartbeat_seconds: int = rule("an integer >= 1", lambda v: v >= 1)
-    """A running trial records a heartbeat this often (Optuna's ``heartbeat_interval``)."""
-    grace_seconds: int = rule("an integer >= 2", lambda v: v >= 2)
-    """A running trial silent this long is failed and re-run (Optuna's ``grace_period``)."""
-    evaluate_baseline: bool = rule("true, false")
-    compare: tuple[str, ...] = rule("modality labels, each once: [fm0,fm1]", lambda v: len(set(v)) == len(v))
-
-
-OPTION_KEYS = tuple(StudyOptions.__dataclass_fields__)
-
-
-def parse_options(raw: dict) -> StudyOptions:
-    options = build(StudyOptions, {k: raw[k] for k in OPTION_KEYS if k in raw}, "study")
-    if options.grace_seconds <= options.heartbeat_seconds:
-        from mcq.settings import ConfigError
-
-        raise ConfigError(
-            "study.grace_seconds",
-            options.grace_seconds,
-            f"allowed: more than study.heartbeat_seconds={options.heartbeat_seconds}",
-        )
-    return options
-
-
 class StudyCommand(NamedTuple):
     """A composed study command line, checked."""
 
@@ -127,7 +75,7 @@ class StudyCommand(NamedTuple):
     defn: Any
     """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
     options: Any
-    """The :class:`StudyOptions`: how this invocation runs it."""
+    """The :class:`~mcq.study.definition.StudySection`, whose options say how this invocation runs it."""
     settings: Settings
 
 
@@ -135,25 +83,21 @@ def validate(cfg) -> StudyCommand:
     """A composed config (DictConfig or plain dict) as a :class:`StudyCommand`; raises :class:`ConfigError`."""
     from omegaconf import DictConfig, OmegaConf
 
-    from mcq.settings import settings_from_dict
-    from mcq.study.definition import DEFINITION_KEYS, parse_definition
+    from mcq.settings import section_from, settings_from_dict
+    from mcq.study.definition import StudySection, parse_definition
     from mcq.study.storage import experimental_once, resolve_url
 
     experimental_once()  # before the sampler and pruner are built
-    if isinstance(cfg, DictConfig):
-        cfg = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
-    cfg = {k: v for k, v in cfg.items() if k != "hydra"}
-    raw = cfg.pop("study", None) or {}
-    check_study_file(str(raw.get("definition")))
-    allowed = DEFINITION_KEYS + OPTION_KEYS
-    for k in raw:
-        if k not in allowed:
-            raise ConfigError(f"study.{k}", raw[k], f"unknown key; allowed keys in 'study': {', '.join(allowed)}")
-    settings = settings_from_dict(cfg)
-    options = parse_options(raw)
-    defn = parse_definition(raw, cfg)
-    resolve_url(options.storage)
-    return StudyCommand(cfg, raw, defn, options, settings)
+    plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True) if isinstance(cfg, DictConfig) else cfg
+    run_cfg = {k: v for k, v in plain.items() if k not in ("hydra", "study")}
+    raw = plain.get("study") or {}
+    if raw.get("definition") in BROKEN:
+        raise ConfigError("study", raw["definition"], f"its file does not parse: {BROKEN[raw['definition']]}")
+    settings = settings_from_dict(run_cfg)
+    section = section_from(StudySection, raw, "study")
+    defn = parse_definition(section, run_cfg, settings)
+    resolve_url(section.storage)
+    return StudyCommand(run_cfg, raw, defn, section, settings)
 
 
 def _job(command: StudyCommand) -> int:
@@ -161,7 +105,7 @@ def _job(command: StudyCommand) -> int:
 
     try:
         if command.options.compare:
-            from mcq.study.comparison import compare_studies
+            from mcq.study.results import compare_studies
 
             compare_studies(command.defn, command.options, command.settings)
             return 0
@@ -186,7 +130,3 @@ APP = App(
 
 def main(argv: list[str] | None = None) -> int:
     return run(APP, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
