@@ -100,6 +100,7 @@ def test_a_worker_stops_at_its_next_chunk_when_the_main_thread_is_interrupted():
     assert len(chunks) == seen  # the worker has stopped
 
 
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
 def test_sigterm_ends_a_tracked_run_as_killed(tmp_path, template):
     uri = f"sqlite:///{copy_store(template, tmp_path)}"
     with pytest.raises(Terminated) as info:
@@ -111,6 +112,7 @@ def test_sigterm_ends_a_tracked_run_as_killed(tmp_path, template):
     assert run.data.tags[HOST_TAG] == process_tags()[HOST_TAG] and run.data.tags[PID_TAG].isdigit()
 
 
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
 def test_ctrl_c_while_a_run_is_created_ends_it_killed_with_all_its_params(tmp_path, template):
     class Interrupting:
         def __str__(self):
@@ -126,6 +128,7 @@ def test_ctrl_c_while_a_run_is_created_ends_it_killed_with_all_its_params(tmp_pa
     assert run.info.status == "KILLED" and run.data.params == {"a": "1", "b": "late", "c": "3"}
 
 
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
 def test_a_run_of_a_dead_process_is_marked_killed_and_a_live_one_kept(tmp_path, template):
     uri = f"sqlite:///{copy_store(template, tmp_path)}"
     client = open_store(uri)

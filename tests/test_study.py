@@ -321,6 +321,7 @@ def test_an_unwritable_sqlite_storage_is_one_line_exit_1(tmp_path, capsys):
     assert lines[0].startswith("mcq.study: error: study.storage=sqlite:///") and "cannot be used" in lines[0]
 
 
+@pytest.mark.slow  # composes every command twice over
 def test_a_broken_study_file_breaks_only_its_own_study(tmp_path, monkeypatch, capsys):
     import shutil
 
