@@ -96,11 +96,10 @@ def _serve(conn, parent: int) -> None:
     import traceback
 
     try:
-        from mcq.figures import PNG_OPTIONS, run_figures
+        from mcq.figures import save_run_figures
 
         result, folder = conn.recv()
-        for fname, fig in run_figures(result).items():
-            fig.savefig(Path(folder, fname), pil_kwargs=PNG_OPTIONS)
+        save_run_figures(result, folder)
         conn.send(("done", None))
     except (EOFError, OSError):  # the run ended without figures
         pass

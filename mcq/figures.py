@@ -34,6 +34,7 @@ __all__ = [
     "evenly",
     "MAX_LINES",
     "PNG_OPTIONS",
+    "save_run_figures",
 ]
 
 ACTIONS = ("left", "none", "right")
@@ -344,6 +345,14 @@ def run_figures(result: RunResult) -> dict[str, Figure]:
     if result.evaluation is not None and result.evaluation.episodes.size:
         figures["eval.png"] = eval_figure(result)
     return figures
+
+
+def save_run_figures(result: RunResult, folder) -> None:
+    """Every figure of the run saved as a PNG into ``folder`` (what a run logs under ``figures/``)."""
+    from pathlib import Path
+
+    for fname, fig in run_figures(result).items():
+        fig.savefig(Path(folder, fname), pil_kwargs=PNG_OPTIONS)
 
 
 def _bins(s) -> str:

@@ -267,10 +267,9 @@ class RunTracker:
                     from mcq.gc_pause import held
 
                     with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
-                        from mcq.figures import PNG_OPTIONS, run_figures
+                        from mcq.figures import save_run_figures
 
-                    for fname, fig in run_figures(result).items():
-                        fig.savefig(Path(tmp, fname), pil_kwargs=PNG_OPTIONS)
+                    save_run_figures(result, tmp)
                 self.log_artifacts(tmp, "figures")
             self.timings["figures"] = time.perf_counter() - t0
         return summary

@@ -9,7 +9,7 @@ import pytest
 from mcq.cli import CONF_DIR
 from mcq.config_check import compose_config
 from mcq.figure_worker import FigureWorker
-from mcq.figures import PNG_OPTIONS, run_figures
+from mcq.figures import save_run_figures
 from mcq.settings import settings_from_dict
 from mcq.training import train
 
@@ -24,8 +24,7 @@ def result():
 def test_a_worker_draws_the_files_this_process_would(result, tmp_path):
     (tmp_path / "here").mkdir()
     (tmp_path / "there").mkdir()
-    for name, fig in run_figures(result).items():
-        fig.savefig(tmp_path / "here" / name, pil_kwargs=PNG_OPTIONS)
+    save_run_figures(result, tmp_path / "here")
     worker = FigureWorker.fork()
     pid = worker.proc.pid
     assert worker.draw(result, tmp_path / "there")
