@@ -1,10 +1,12 @@
 """``python -m mcq`` in real subprocesses."""
 
 import os
+import shutil
 import subprocess
 import sys
 
 import pytest
+from lifecycle_support import copy_store
 from mlflow.tracking import MlflowClient
 
 from mcq.cli import main
@@ -24,7 +26,8 @@ def _runs(uri):
 
 
 @pytest.mark.slow
-def test_fm3_run_from_the_command_line(tmp_path):
+def test_fm3_run_from_the_command_line(tmp_path, mlflow_template):
+    copy_store(mlflow_template, tmp_path)  # the default store, ready (its creation is test_lifecycle's)
     p = _mcq(tmp_path, "modality=fm3", "agent.alpha=0.2", "run.max_episodes=50")
     assert p.returncode == 0, p.stderr
     assert "mcq: fm3 seed 0: not solved in 50 episodes" in p.stdout
@@ -38,7 +41,8 @@ def test_fm3_run_from_the_command_line(tmp_path):
 
 
 @pytest.mark.slow
-def test_multirun_logs_one_run_per_job(tmp_path):
+def test_multirun_logs_one_run_per_job(tmp_path, mlflow_template):
+    shutil.copyfile(mlflow_template, tmp_path / "sweep.db")
     p = _mcq(tmp_path, "-m", "run.seed=range(0,3)", "run.max_episodes=5", "tracking.uri=sqlite:///sweep.db")
     assert p.returncode == 0, p.stderr
     runs = _runs(f"sqlite:///{tmp_path / 'sweep.db'}")
@@ -103,10 +107,11 @@ def _store_status(db):
 
 
 @pytest.mark.slow
-def test_ctrl_c_ends_the_run_as_killed(tmp_path):
+def test_ctrl_c_ends_the_run_as_killed(tmp_path, mlflow_template):
     import signal
     import time
 
+    copy_store(mlflow_template, tmp_path)  # the default store, ready: the signal lands in training
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "mcq", "engine=gym", "modality=fm3", "discretizer.bins=25", "run.max_episodes=10000"],

@@ -12,6 +12,7 @@ from hydra import compose, initialize_config_dir
 from lifecycle_support import LONG_RUN, copy_store, runs, signal_and_wait, start, stop, wait_for
 from mlflow.tracking import MlflowClient
 
+from mcq.cli import main
 from mcq.entry import CONF_DIR
 from mcq.settings import register_configs
 
@@ -43,10 +44,9 @@ def test_slurm_launcher_composes_onto_submitit():
 
 
 @pytest.mark.slow
-def test_joblib_sweep_logs_one_finished_run_per_job(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_joblib_sweep_logs_one_finished_run_per_job(tmp_path, mlflow_template):
+    uri = f"sqlite:///{copy_store(mlflow_template, tmp_path)}"  # the store exists before two workers open it
     client = MlflowClient(uri)
-    client.search_experiments()  # the store exists before two workers open it (its creation lock is issue 9's)
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     p = subprocess.run(
         [sys.executable, "-m", "mcq", "-m", "hydra/launcher=joblib", "run.seed=range(0,4)", "run.max_episodes=30"]
@@ -64,36 +64,32 @@ def test_joblib_sweep_logs_one_finished_run_per_job(tmp_path):
     assert all({"episodes.npz", "config.yaml"} <= {a.path for a in client.list_artifacts(r.info.run_id)} for r in runs)
 
 
-def _sweep(cwd, uri, *args):
-    p = subprocess.run(
-        [sys.executable, "-m", "mcq", "-m", *args, "run.max_episodes=40", "tracking.figures=false"]
-        + [f"tracking.uri={uri}"],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env={k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"},
-        timeout=300,
-    )
-    assert p.returncode == 0, p.stderr
+def _sweep(cwd, uri, launcher, monkeypatch, capsys):
+    """A sweep of five seeds run by ``mcq.cli.main`` in this process, as ``python -m mcq -m`` runs it
+    (the forked launcher forks its workers from here); returns its output and its runs by seed."""
+    monkeypatch.chdir(cwd)
+    args = ["-m", "run.seed=range(0,5)", f"hydra/launcher={launcher}", "run.max_episodes=40", "tracking.figures=false"]
+    assert main([*args, f"tracking.uri={uri}"]) == 0, capsys.readouterr().err
     client = MlflowClient(uri)
     found = client.search_runs([client.get_experiment_by_name("mcq").experiment_id])
-    return p, {r.data.params["run.seed"]: r for r in found}
+    return capsys.readouterr().out, {r.data.params["run.seed"]: r for r in found}
 
 
 @pytest.mark.slow
-def test_a_forked_sweep_logs_what_the_basic_launcher_logs(tmp_path, mlflow_template):
-    seeds = "run.seed=range(0,5)"
+def test_a_forked_sweep_logs_what_the_basic_launcher_logs(tmp_path, mlflow_template, monkeypatch, capsys):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     uris = {k: f"sqlite:///{copy_store(mlflow_template, tmp_path / k)}" for k in ("basic", "forked")}
-    _, basic = _sweep(tmp_path / "basic", uris["basic"], seeds, "hydra/launcher=basic")
-    p, forked = _sweep(tmp_path / "forked", uris["forked"], seeds, "hydra/launcher=forked")
+    _, basic = _sweep(tmp_path / "basic", uris["basic"], "basic", monkeypatch, capsys)
+    out, forked = _sweep(tmp_path / "forked", uris["forked"], "forked", monkeypatch, capsys)
     assert sorted(forked) == ["0", "1", "2", "3", "4"] and {r.info.status for r in forked.values()} == {"FINISHED"}
     assert len({r.data.tags["mcq.pid"] for r in forked.values()}) == 3  # the launching process and two workers
+    assert {r.data.tags["mcq.pid"] for r in basic.values()} == {str(os.getpid())}
 
     def untimed(run):
         return {k: v for k, v in run.data.metrics.items() if not k.endswith(("seconds", "per_second"))}
 
     assert all(untimed(run) == untimed(forked[seed]) for seed, run in basic.items())
-    assert "sweep of 5 jobs" in p.stdout and "5 FINISHED, 0 FAILED, 0 KILLED" in p.stdout
+    assert "sweep of 5 jobs" in out and "5 FINISHED, 0 FAILED, 0 KILLED" in out
 
 
 @pytest.mark.slow

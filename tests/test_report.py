@@ -11,6 +11,7 @@ from pathlib import Path
 import mlflow.artifacts
 import numpy as np
 import pytest
+from lifecycle_support import copy_store
 from mlflow.tracking import MlflowClient
 
 from mcq.cli import main as mcq_main
@@ -45,10 +46,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("report")]
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
+def store(tmp_path_factory, mlflow_template):
     """One store holding the three experiments and a tiny study (tags must keep them apart)."""
     root = tmp_path_factory.mktemp("exp")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = f"sqlite:///{copy_store(mlflow_template, root)}"
     mp = pytest.MonkeyPatch()
     mp.chdir(root)
     mp.delenv("MLFLOW_TRACKING_URI", raising=False)
@@ -74,6 +75,7 @@ def store_with_study(store):
                 "study.n_trials=2",
                 "study.seeds=2",
                 "run.max_episodes=30",
+                "tracking.figures=false",  # Optuna's figures of the study: no report reads them
                 f"tracking.uri={uri}",
             ]
         )

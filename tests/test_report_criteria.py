@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from lifecycle_support import copy_store
 from mlflow.tracking import MlflowClient
 from scipy import stats
 
@@ -78,9 +79,9 @@ def _hand_robust_solve(episodes, won, every, threshold, k) -> float:
 
 
 @pytest.fixture(scope="module")
-def reported(tmp_path_factory):
+def reported(tmp_path_factory, mlflow_template):
     root = tmp_path_factory.mktemp("criteria")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = f"sqlite:///{copy_store(mlflow_template, root)}"
     mp = pytest.MonkeyPatch()
     mp.chdir(root)
     mp.delenv("MLFLOW_TRACKING_URI", raising=False)

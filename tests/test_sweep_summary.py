@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+from lifecycle_support import copy_store
 
 from mcq.experiment_notes import runs_link
 from mcq.sweep_summary import summarize
@@ -25,7 +26,8 @@ def test_summary_groups_by_the_keys_that_vary_and_counts_statuses():
 
 
 @pytest.mark.slow
-def test_multirun_prints_one_summary_and_the_ui_command_once(tmp_path):
+def test_multirun_prints_one_summary_and_the_ui_command_once(tmp_path, mlflow_template):
+    copy_store(mlflow_template, tmp_path)  # the default store, ready
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     p = subprocess.run(
         [sys.executable, "-m", "mcq", "-m", "run.seed=0,1", "discretizer.bins=10,20", "run.max_episodes=600"]
