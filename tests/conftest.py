@@ -51,3 +51,39 @@ def compose():
         return compose_config(CONF_DIR, "config", list(overrides))
 
     return _compose
+
+
+# The tests that take tens of seconds (several processes, servers or long trainings), longest
+# first, as measured with --durations. pytest-xdist hands each worker the next test when it is
+# ready for more, in collection order (after the xdist_group groups, largest first): a long
+# test collected last would run alone at the end, and with two workers the suite's wall time is
+# bounded by its longest chain. So these are collected first, then every other slow test, then
+# the fast ones. An entry that goes stale costs only balance, never a test.
+LONGEST_FIRST = (
+    "tests/test_study_workers.py::test_ctrl_c_of_the_group_then_a_resume_holds_the_budget",
+    "tests/test_study_workers.py::test_a_killed_worker_then_a_resume",
+    "tests/test_study_workers.py::test_a_worker_stopped_past_the_grace_period",
+    "tests/test_store_faults.py::test_a_tracking_server_stopped_mid_run",
+    "tests/test_study.py::test_a_tracked_study_its_resume_and_a_comparison",
+    "tests/test_study_workers.py::test_two_commands_started_together",
+    "tests/test_tracking_server.py",
+    "tests/test_mlflow_ui.py",
+    "tests/test_lifecycle.py::test_ctrl_c_while_the_store_is_created",
+    "tests/test_engine_parity.py::test_default_fm0_run_solves_identically",
+    "tests/test_study.py::test_the_objective_metric_sets_the_direction",
+    "tests/test_fast_engine.py::test_kernel_cache_is_dropped",
+    "tests/test_evaluation.py::test_logged_final_evaluation",
+    "tests/test_tracking.py::test_run_logs_params_tags_metrics_series_and_artifacts",
+    "tests/test_engine_parity.py::test_dense_and_sparse_storage_give_identical_gym_runs",
+    "tests/test_study.py::test_a_failing_trial_is_recorded",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item) -> tuple[int, int]:
+        for i, prefix in enumerate(LONGEST_FIRST):
+            if item.nodeid.startswith(prefix):
+                return 0, i
+        return (1 if item.get_closest_marker("slow") else 2), 0
+
+    items.sort(key=rank)  # stable: collection order within a rank

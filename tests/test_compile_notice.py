@@ -34,10 +34,13 @@ def test_a_cold_cache_says_it_compiles_at_once(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_run_from_the_cache_is_quiet(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    first = subprocess.run(ARGS, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert first.returncode == 0, first.stderr  # fills numba's own cache if no earlier run did
-    warm = subprocess.run(ARGS, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+def test_a_run_from_the_cache_is_quiet(tmp_path, compose):
+    from mcq.settings import settings_from_dict
+    from mcq.training import train
+
+    # The same run in this process first: it fills numba's cache (the one this process and the
+    # child below both use) if no earlier run did.
+    train(settings_from_dict(compose(*ARGS[3:])))
+    warm = subprocess.run(ARGS, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert warm.returncode == 0, warm.stderr
     assert MESSAGE not in warm.stderr

@@ -25,6 +25,7 @@ from lifecycle_support import (
 )
 from mlflow.tracking import MlflowClient
 
+from mcq.cli import main as mcq_main
 from mcq.settings import TrackingSettings
 from mcq.signals import Terminated, deferred, run_interruptibly
 from mcq.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
@@ -221,7 +222,7 @@ def test_ctrl_c_while_artifacts_are_logged_kills_the_run(tmp_path, template):
 
 
 @pytest.mark.slow
-def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path, template):
+def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path, template, monkeypatch, capsys):
     db = copy_store(template, tmp_path)
     proc = start(tmp_path, *LONG_RUN)
     try:
@@ -231,14 +232,10 @@ def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path,
         stop(proc)
     [(orphan, status)] = runs(db)
     assert status == "RUNNING"  # nothing could end it
-    p = subprocess.run(
-        [sys.executable, "-m", "mcq", "run.max_episodes=5", "tracking.figures=false"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert p.returncode == 0, p.stderr
+    # The next command, run in this process (what it does on the store is the point, not its process)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert mcq_main(["run.max_episodes=5", "tracking.figures=false"]) == 0, capsys.readouterr().err
     statuses = dict(runs(db))
     assert statuses[orphan] == "KILLED" and list(statuses.values()).count("FINISHED") == 1
     reason = MlflowClient(f"sqlite:///{db}").get_run(orphan).data.tags[KILLED_REASON_TAG]

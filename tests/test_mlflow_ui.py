@@ -32,8 +32,10 @@ def server(tmp_path_factory, mlflow_template):
         mp = pytest.MonkeyPatch()
         mp.chdir(root)
         mp.delenv("MLFLOW_TRACKING_URI", raising=False)
-        overrides = ["run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=30", "run.snapshot_episodes=[10]"]
-        assert mcq_main(["-m", *overrides, "+tracking.tags.experiment=ui", f"tracking.uri={uri}"]) == 0
+        common = ["run.seed=0,1", "run.max_episodes=30", "run.snapshot_episodes=[10]", "+tracking.tags.experiment=ui"]
+        # the FM3 runs draw their figures (the test fetches one run's); drawing is seconds a run
+        for overrides in (["modality=fm0", "tracking.figures=false"], ["modality=fm3"]):
+            assert mcq_main(["-m", *common, *overrides, f"tracking.uri={uri}"]) == 0
         assert report_main(["experiment=ui", f"tracking.uri={uri}", f"out={root / 'report'}"]) == 0
         mp.undo()
         yield booting.ready()

@@ -150,10 +150,17 @@ def test_an_unwritable_folder_and_a_read_only_store(tmp_path, unprivileged, temp
         locked.chmod(0o755)
 
 
-@pytest.mark.slow
-def test_a_tracking_server_nobody_runs_is_one_line_within_15_s(tmp_path):
+@pytest.mark.slow  # MLflow's HTTP client: seconds
+def test_a_tracking_server_nobody_runs_is_one_line_within_15_s(tmp_path, monkeypatch, capsys):
+    from mcq.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     uri = "http://127.0.0.1:1"
-    p, seconds = _mcq(tmp_path, f"tracking.uri={uri}")
+    started = time.monotonic()
+    code = main(["run.max_episodes=5", f"tracking.uri={uri}"])  # in this process: the command's answer is the point
+    seconds = time.monotonic() - started
+    p = subprocess.CompletedProcess([], code, *capsys.readouterr())
     _assert_one_line(p, 1, "tracking.uri=http://127.0.0.1:1: the tracking server does not answer (Connection refused)")
     assert seconds < 15, seconds
     assert "Traceback" not in p.stderr and not (tmp_path / "mlflow.db").exists()

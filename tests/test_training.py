@@ -25,7 +25,7 @@ def test_same_seed_gives_identical_episode_arrays(compose):
 
 @pytest.mark.parametrize("modality", ["fm1", "fm2"])
 def test_dense_and_sparse_tables_learn_identically(compose, modality):
-    common = (f"modality={modality}", "run.max_episodes=25", "run.seed=2")
+    common = (f"modality={modality}", "run.max_episodes=25", "run.seed=2", "eval.every=0")  # learning, not evaluation
     d = train(_settings(compose, *common, "agent.table=dense"))
     s = train(_settings(compose, *common, "agent.table=sparse"))
     assert d.q_table.dense and not s.q_table.dense
