@@ -84,7 +84,13 @@ def test_run_logs_params_tags_metrics_series_and_artifacts(compose, mlflow_uri, 
 
 def test_fm3_run_projects_its_table_onto_x_v(compose, mlflow_uri):
     _, _, run_id = _run(
-        compose, mlflow_uri, "modality=fm3", "discretizer.bins=25", "run.max_episodes=8", "run.snapshot_episodes=[4]"
+        compose,
+        mlflow_uri,
+        "modality=fm3",
+        "discretizer.bins=25",
+        "run.max_episodes=8",
+        "run.snapshot_episodes=[4]",
+        "eval.every=0",  # the projection is the point, not a greedy evaluation (100 Gymnasium episodes)
     )
     run = MlflowClient(mlflow_uri).get_run(run_id)
     assert run.info.status == "FINISHED" and run.data.tags["modality"] == "fm3"
@@ -105,7 +111,7 @@ def test_a_run_that_raises_is_never_left_running(compose, mlflow_uri, exc, statu
 
 def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
     result, _, run_id = _run(
-        compose, mlflow_uri, "run.max_episodes=23", "tracking.figures=false", "tracking.series_every=5"
+        compose, mlflow_uri, "run.max_episodes=23", "tracking.figures=false", "tracking.series_every=5", "eval.every=0"
     )
     client = MlflowClient(mlflow_uri)
     names = {a.path for a in client.list_artifacts(run_id)}

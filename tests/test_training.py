@@ -14,12 +14,12 @@ def _settings(compose, *overrides):
 
 @pytest.mark.slow  # two gym-engine runs: seconds
 def test_same_seed_gives_identical_episode_arrays(compose):
-    a = train(_settings(compose, "run.max_episodes=30", "run.seed=4"))
-    b = train(_settings(compose, "run.max_episodes=30", "run.seed=4"))
+    a = train(_settings(compose, "run.max_episodes=30", "run.seed=4", "eval.every=0"))  # training's arrays
+    b = train(_settings(compose, "run.max_episodes=30", "run.seed=4", "eval.every=0"))
     for name in ("rewards", "lengths", "won", "epsilons"):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
     assert a.q_table.equals(b.q_table) and a.trajectories.equals(b.trajectories)
-    c = train(_settings(compose, "run.max_episodes=30", "run.seed=5"))
+    c = train(_settings(compose, "run.max_episodes=30", "run.seed=5", "eval.every=0"))
     assert not a.q_table.equals(c.q_table)
 
 
@@ -35,7 +35,8 @@ def test_dense_and_sparse_tables_learn_identically(compose, modality):
 
 @pytest.mark.slow
 def test_fm0_solves_and_stops_at_ten_consecutive_wins(compose):
-    r = train(_settings(compose, "run.max_episodes=1500", "run.snapshot_episodes=[100,200,5000]"))
+    # no greedy evaluation: as many Gymnasium steps again as the training, and not what is checked here
+    r = train(_settings(compose, "run.max_episodes=1500", "run.snapshot_episodes=[100,200,5000]", "eval.every=0"))
     solve = episodes_to_solve(r.won, 10)
     assert solve is not None and r.episodes == solve  # stopped right there
     assert r.won[-10:].all() and not r.won[-11]
