@@ -89,7 +89,9 @@ CASES = {
     "fm4_paper-25-sparse": ("modality=fm4_paper", "discretizer.bins=25", "agent.table=sparse", "run.seed=14"),
     "custom-x-dv-20x5": ("modality.channels=[x,dv]", "discretizer.bins=[20,5]", "agent.table=sparse", "run.seed=15"),
 }
-SHORT = ("run.max_episodes=40", "run.snapshot_episodes=[5,20,39,400]")
+SHORT = ("run.max_episodes=40", "run.snapshot_episodes=[5,20,39,400]", "eval.starts=25")
+"""40 episodes, and their final greedy evaluation from 25 of the fixed starts (100 by default: more
+Gymnasium steps than the training itself; every start is played by the same code)."""
 QUICK = {"fm0-10-dense-physical", "fm1-10-dense-paper", "fm2-10-sparse-physical", "fm3-10-dense-physical"}
 QUICK |= {"fm4-10-dense-physical", "fm4_paper-10-dense", "custom-x-dv-20x5"}
 """The cases of the fast tier (every modality once, dense and sparse, both bounds modes);
@@ -172,7 +174,9 @@ def test_default_fm0_run_solves_identically(compose):
     ],
 )  # the fast tier compares one solve (and sparse tables in test_short_runs_are_identical)
 def test_short_solves_are_identical(compose, seed, table):
-    a, b = _both(compose, f"run.seed={seed}", f"agent.table={table}", "agent.alpha=0.5", "run.wins_to_solve=2")
+    a, b = _both(
+        compose, f"run.seed={seed}", f"agent.table={table}", "agent.alpha=0.5", "run.wins_to_solve=2", "eval.starts=25"
+    )
     assert_same_run(a, b)
     assert episodes_to_solve(a.won, 2) == a.episodes < 200
     assert a.trajectories.episodes[-1] == a.episodes  # the solving episode is kept
@@ -210,6 +214,7 @@ def test_dense_and_sparse_storage_give_identical_gym_runs_past_a_growth(compose)
         "discretizer.bins=25",
         "run.max_episodes=150",
         "run.seed=1",
+        "eval.every=0",  # training is compared here; the evaluations are compared in the tests above
     )
     d = train(settings_from_dict(compose(*common, "agent.table=dense")))
     s = train(settings_from_dict(compose(*common, "agent.table=sparse")))
