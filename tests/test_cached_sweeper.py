@@ -34,6 +34,7 @@ def loaders():
     return master, hydra_loader, CachedSweepConfigLoader(path)
 
 
+@pytest.mark.slow  # 14 compositions: seconds
 def test_every_job_gets_the_config_hydra_composes(loaders):
     master, hydra_loader, cached = loaders
     for job in JOBS:

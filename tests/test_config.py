@@ -50,6 +50,7 @@ def test_an_overlays_own_sweep_is_checked_too(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.slow  # samples of 500 of 10,000 and 6,000 combinations composed and checked: seconds
 def test_a_sweep_above_the_limit_is_checked_on_a_sample_that_holds_every_value(capsys):
     seen = []
     n = check_command_line(
@@ -138,6 +139,7 @@ def test_the_help_says_what_the_command_does_its_groups_and_keys(capsys):
     assert "schema:" not in out and "report:" not in out  # internal groups are not offered
 
 
+@pytest.mark.slow  # four report commands composed: seconds
 def test_the_report_help_and_a_quote_in_a_filter_value(tmp_path, monkeypatch, capsys):
     from mcq.report.__main__ import main as report_main
 

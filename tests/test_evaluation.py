@@ -98,6 +98,7 @@ def test_greedy_rule_stops_both_engines_alike(compose, record_every):
 @pytest.mark.slow
 def test_none_rule_trains_past_the_streak_solve_on_both_engines(compose):
     common = ("run.seed=1", "agent.alpha=0.5", "run.wins_to_solve=2", "run.max_episodes=250", "eval.every=50")
+    common += ("eval.starts=25",)  # the schedule is the point; 100 starts would be most of the gym engine's steps
     a, b = _both(compose, "run.solve_rule=none", *common)
     assert_same_run(a, b)
     assert_same_evaluation(a, b)
