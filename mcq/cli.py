@@ -26,17 +26,14 @@ def tracked_run(
     ui_hint: bool = True,
     varying: str = "",
     ids: dict | None = None,
-    draw_ahead: bool = True,
 ):
     """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
 
     Returns (result, summary, run_id). ``ui_hint=False`` leaves out the lines with the MLflow UI
     command and the runs link (a multirun prints them once, in its closing summary); ``varying``
     (the job's values of the keys its sweep varies) is named in the summary line; ``ids``, when
-    given, receives the run's ``experiment_id`` (for that closing summary's link).
-    ``draw_ahead``: let a forked child import matplotlib and draw the figures
-    (:mod:`mcq.figure_worker`); a sweep's jobs draw in place, in a process whose later jobs
-    (and forked workers) then find matplotlib imported.
+    given, receives the run's ``experiment_id`` (for that closing summary's link). The run is
+    logged by the command's forked child when it has one (:mod:`mcq.tracking_process`).
     """
     from mcq.gc_pause import release
     from mcq.settings import Settings, settings_from_dict
@@ -55,29 +52,29 @@ def tracked_run(
             summary["wall_seconds"] = time.perf_counter() - started
             _report(result, summary, None, settings, echo, ui_hint, varying)
             return result, summary, None
-        from mcq.figure_worker import FigureWorker
-        from mcq.tracking import RunTracker, run_name, run_tags
+        from mcq import tracking_process
+        from mcq.tracking import run_name, run_tags
 
-        # matplotlib imported in a child while this process imports MLflow (mcq.figure_worker)
-        drawer = FigureWorker.start() if settings.tracking.figures and draw_ahead else FigureWorker()
-        try:
-            with RunTracker(
-                settings.tracking,
-                run_name(settings),
-                settings.to_dict(),
-                run_tags(settings, str(settings.engine)),
-                figures=settings.tracking.figures,
-            ) as tracker:
-                started = time.perf_counter()
-                result = train(settings, progress)
-                release()
-                progress.close()
-                summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started, drawer=drawer)
-        finally:
-            drawer.close()
+        with tracking_process.tracker(
+            settings.tracking,
+            run_name(settings),
+            settings.to_dict(),
+            run_tags(settings, str(settings.engine)),
+            figures=settings.tracking.figures,
+        ) as tracker:
+
+            def report(episode: int) -> None:
+                tracker.check()  # a store that failed meanwhile stops the run here
+                progress(episode)
+
+            started = time.perf_counter()
+            result = train(settings, report)
+            release()
+            progress.close()
+            summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
         if ids is not None:
-            ids["experiment_id"] = tracker.run.info.experiment_id
-        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.run.info.experiment_id)
+            ids["experiment_id"] = tracker.experiment_id
+        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.experiment_id)
         return result, summary, tracker.run_id
 
 
@@ -154,9 +151,11 @@ def _job(settings: Settings) -> dict:
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
     ids: dict = {}
-    _, summary, run_id = tracked_run(
-        settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids, draw_ahead=not multirun
-    )
+    if multirun:
+        from mcq.tracking_process import discard
+
+        discard()  # a sweep's jobs log in their own processes (mcq.tracking_process)
+    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",
@@ -180,7 +179,13 @@ APP = App(
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the process's own command: no garbage collection while it imports (mcq.gc_pause)
+        from mcq import tracking_process
         from mcq.gc_pause import hold_for_start_up
 
         hold_for_start_up()
+        tracking_process.start(sys.argv[1:])  # MLflow imported by a child meanwhile
+        try:
+            return run(APP, argv)
+        finally:
+            tracking_process.discard()
     return run(APP, argv)

@@ -4,8 +4,10 @@ numba compiles on the first call and caches the machine code on disk (``cache=Tr
 later process loads it in well under a second. Whether a call will compile is not part of
 numba's public API, so the notice relies on two signs: no cache index on disk (the first run
 after an install, or after an edit dropped the cache: say it at once), or a first call that
-is still running after :data:`AFTER_SECONDS` (a cached kernel of another signature, e.g. the
-first sparse table: say it then).
+has used :data:`AFTER_SECONDS` of CPU time and still runs (a cached kernel of another
+signature, e.g. the first sparse table: say it then). CPU time, the calling thread's own:
+on a busy machine (a test suite, a sweep on every core) a load from the cache can take
+seconds of wall time, but never seconds of CPU.
 """
 
 from __future__ import annotations
@@ -13,12 +15,15 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import time
 from contextlib import contextmanager
 
 __all__ = ["AFTER_SECONDS", "MESSAGE", "compile_notice"]
 
 AFTER_SECONDS = 2.0
-"""A first call still running after this long is compiling (loading takes about 0.4 s)."""
+"""CPU seconds after which a first call still running is compiling (loading takes about 0.4)."""
+POLL_SECONDS = 0.25
+"""How often the watcher reads the calling thread's CPU clock."""
 MESSAGE = (
     "mcq: compiling the training kernel (the first run after an install or an edit: 10-20 s; "
     "later runs load it from numba's cache)"
@@ -48,10 +53,28 @@ def compile_notice(dispatcher, stream=None):
 
     if not _cached(dispatcher):
         say()
-    timer = threading.Timer(AFTER_SECONDS, say)
-    timer.daemon = True
-    timer.start()
+    clock = _thread_clock()
+    begun = clock()
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.wait(POLL_SECONDS):
+            if clock() - begun >= AFTER_SECONDS:
+                say()
+                return
+
+    watcher = threading.Thread(target=watch, name="mcq-compile-notice", daemon=True)
+    watcher.start()
     try:
         yield
     finally:
-        timer.cancel()
+        done.set()
+
+
+def _thread_clock():
+    """The calling thread's CPU clock, readable from another thread (POSIX); else the wall clock."""
+    try:
+        cpu = time.pthread_getcpuclockid(threading.get_ident())
+    except (AttributeError, OSError):
+        return time.monotonic
+    return lambda: time.clock_gettime(cpu)

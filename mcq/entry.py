@@ -92,8 +92,8 @@ def run(app: App, argv: list[str] | None = None) -> int:
 
     entry_point = argv is None  # called as the process's command, which ends right after
     argv = list(sys.argv[1:] if argv is None else argv)
-    signals.install()  # before Hydra's and MLflow's imports: SIGTERM too becomes an exception
     try:
+        signals.install()  # before Hydra's and MLflow's imports: SIGTERM too becomes an exception
         code = _run(app, argv)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (signals.Terminated)
         code = signals.interrupted(exc, app.prog)

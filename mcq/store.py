@@ -43,6 +43,7 @@ __all__ = [
     "describe",
     "end_orphans",
     "process_tags",
+    "killed_reason",
     "sqlite_path",
     "artifact_root",
     "mlflow_uri",
@@ -379,6 +380,15 @@ def _alive(pid: int, start: str | None) -> bool:
     return start is None or _process_start(pid) in (None, start)
 
 
+def killed_reason(pid: int) -> str:
+    """The ``mcq.killed_reason`` of a run whose process ``pid`` (on this host) ended without ending it."""
+    when = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    return (
+        f"process {pid} on {socket.gethostname()} ended without ending this run (SIGKILL, out of memory or a "
+        f"crash); marked KILLED by process {os.getpid()} at {when}"
+    )
+
+
 def end_orphans(client) -> list[str]:
     """Mark KILLED every RUNNING run of this host whose process is gone; returns their ids."""
     host = socket.gethostname()
@@ -397,12 +407,7 @@ def end_orphans(client) -> list[str]:
                 continue
             if _alive(pid, tags.get(PID_START_TAG)):
                 continue
-            when = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-            reason = (
-                f"process {pid} on {host} ended without ending this run (SIGKILL, out of memory or a crash); "
-                f"marked KILLED by process {os.getpid()} at {when}"
-            )
-            client.set_tag(run.info.run_id, KILLED_REASON_TAG, reason)
+            client.set_tag(run.info.run_id, KILLED_REASON_TAG, killed_reason(pid))
             client.set_terminated(run.info.run_id, status="KILLED")
             ended.append(run.info.run_id)
         token = page.token

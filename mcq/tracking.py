@@ -11,6 +11,8 @@ ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
 ``mcq.signal``), FAILED on any other exception (tag ``error``), with what was logged before
 kept. The end, too, is held against a second signal. Only a process killed outright
 (SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
+``python -m mcq`` has its one run tracked by a forked child (:mod:`mcq.tracking_process`):
+the same class, in a process that imported MLflow while the command trained.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +33,16 @@ from mcq.settings import Settings, TrackingSettings, flatten
 from mcq.signals import deferred, signal_name, signal_number
 from mcq.store import StoreError, artifact_root, faults, open_store, process_tags
 
-__all__ = ["RunTracker", "run_name", "run_tags", "artifact_root", "git_commit"]
+__all__ = [
+    "RunTracker",
+    "RunRecord",
+    "result_record",
+    "run_outcome",
+    "run_name",
+    "run_tags",
+    "artifact_root",
+    "git_commit",
+]
 
 
 def run_name(s: Settings) -> str:
@@ -122,6 +134,75 @@ def _experiment_id(client, name: str, uri: str) -> str:
     return exp.experiment_id
 
 
+@dataclass(frozen=True)
+class RunRecord:
+    """What a finished training run logs, apart from its artifact files: built without MLflow,
+    so that a process that has not imported it (:mod:`mcq.tracking_process`) can build it."""
+
+    summary: dict[str, float]
+    metrics: list[tuple[str, float, int, int]]
+    """(key, value, timestamp in ms, step): the summary, then the series."""
+    tags: dict[str, str]
+
+
+def result_record(result: RunResult, wall_seconds: float, folder: Path, figures: bool) -> RunRecord:
+    """The summary metrics and series of ``result``; its arrays, config and figures written into ``folder``."""
+    s = result.settings
+    summary = summary_metrics(result.rewards, result.lengths, result.won, s.run.wins_to_solve)
+    summary.update(
+        wall_seconds=wall_seconds,
+        steps_per_second=result.steps_total / result.train_seconds if result.train_seconds > 0 else 0.0,
+        states_visited=result.states_visited,
+        q_table_bytes=result.q_table_bytes,
+    )
+    eval_summary, eval_series = result_eval_metrics(result)  # greedy evaluation: scalars and series
+    summary.update(eval_summary)
+    ts = int(time.time() * 1000)
+    metrics = [(k, float(v), ts, 0) for k, v in summary.items()]
+    k = s.tracking.series_every
+    eps = np.arange(k, result.episodes + 1, k)
+    metrics += [("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards[k - 1 :: k])]
+    metrics += [("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons[k - 1 :: k])]
+    steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
+    for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
+        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+    for name, (steps, vals) in eval_series.items():
+        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+
+    import yaml
+
+    (folder / "config.yaml").write_text(yaml.safe_dump(s.to_dict(), sort_keys=False))
+    write_episodes(result, folder / "episodes.npz")
+    write_q_table(result, folder / "q_table.npz")
+    write_trajectories(result, folder / "trajectories.npz")
+    write_evaluation(result, folder / "eval.npz")
+
+    from mcq.memory import figures_fit
+
+    tags = {}
+    if figures and not figures_fit(s):
+        # The x-v projection of a grid this fine cannot be held; the run itself is whole.
+        tags["mcq.figures_skipped"] = "the Q-table projection does not fit in memory"
+    elif figures:
+        from mcq.gc_pause import held
+
+        with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
+            from mcq.figures import save_run_figures
+
+        (folder / "figures").mkdir()
+        save_run_figures(result, folder / "figures")
+    return RunRecord(summary, metrics, tags)
+
+
+def run_outcome(exc_type, exc) -> tuple[str, tuple[str, str] | None]:
+    """The end status a block's outcome means, and the tag that says why (none when FINISHED)."""
+    if exc_type is None:
+        return "FINISHED", None
+    if issubclass(exc_type, KeyboardInterrupt):
+        return "KILLED", ("mcq.signal", signal_name(signal_number(exc)))
+    return "FAILED", ("error", f"{exc_type.__name__}: {exc}"[:5000])
+
+
 class RunTracker:
     """Context manager around one MLflow run; ``log_result`` logs everything of a result.
 
@@ -143,9 +224,8 @@ class RunTracker:
         self.uri = tracking.uri
         self.figures = figures
         self.run_id: str | None = None
-        self.timings: dict[str, float] = {}
         self.client = open_store(tracking.uri)
-        tags = {**tags, **process_tags()}
+        tags = {**process_tags(), **tags}  # a caller's own (a forked tracker's) name the command's process
         if parent_run_id:
             tags = {**tags, "mlflow.parentRunId": parent_run_id}
         with faults(self.uri):
@@ -156,48 +236,62 @@ class RunTracker:
                     self.run_id = self.run.info.run_id
                     # One call: MlflowClient.log_batch splits a list into the store's limits itself.
                     items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
-                    self.client.log_batch(self.run_id, params=items)
+                    with faults(self.uri, self.run_id):  # the line names the run that now exists
+                        self.client.log_batch(self.run_id, params=items)
             except BaseException as exc:
                 if self.run_id is not None:
                     self._end(type(exc), exc)
                 raise
 
+    @property
+    def experiment_id(self) -> str:
+        return self.run.info.experiment_id
+
     def __enter__(self) -> RunTracker:
         return self
+
+    def check(self) -> None:
+        """Nothing to check between calls here: each call raises its store's fault itself
+        (a :class:`mcq.tracking_process.ForkedRunTracker` learns of one in between)."""
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         self._end(exc_type, exc)
         return False
 
     def _end(self, exc_type, exc) -> None:
-        """End the run with the status the block's outcome means, however the store fares."""
+        status, tag = run_outcome(exc_type, exc)
+        if self.end(status, tag, store_failed=isinstance(exc, StoreError)) and status == "KILLED":
+            exc.killed_runs = [*getattr(exc, "killed_runs", []), self.run_id]
+
+    def end(self, status: str, tag: tuple[str, str] | None = None, store_failed: bool = False) -> bool:
+        """End the run with ``status`` (and ``tag``), however the store fares; whether it was ended.
+
+        FINISHED that the store refuses raises its one line, which names the run left RUNNING;
+        any other status is the end of a block that failed already, so the store's own failure
+        is swallowed (the next open ends the run) and a store that failed gets one call, not two.
+        """
         with deferred():
-            if exc_type is None:
-                with faults(self.uri, self.run_id):  # the line names the run left RUNNING
+            if status == "FINISHED":
+                with faults(self.uri, self.run_id):
                     self.client.set_terminated(self.run_id, status="FINISHED")
-                return
-            if issubclass(exc_type, KeyboardInterrupt):
-                status, tag = "KILLED", ("mcq.signal", signal_name(signal_number(exc)))
-            else:
-                status, tag = "FAILED", ("error", f"{exc_type.__name__}: {exc}"[:5000])
+                return True
             try:
-                if not isinstance(exc, StoreError):  # a store that failed gets one call, not two
+                if tag is not None and not store_failed:
                     self.client.set_tag(self.run_id, *tag)
                 self.client.set_terminated(self.run_id, status=status)
-            except Exception:  # the store itself may be what failed; the next open ends the run
-                return
-            if status == "KILLED":
-                exc.killed_runs = [*getattr(exc, "killed_runs", []), self.run_id]
+            except Exception:
+                return False
+            return True
 
     def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
+        ts = int(time.time() * 1000)
+        self._log([(k, float(v), ts, step) for k, v in metrics.items()])
+
+    def _log(self, metrics: list[tuple[str, float, int, int]]) -> None:
         from mlflow.entities import Metric
 
-        ts = int(time.time() * 1000)
-        self._log([Metric(k, float(v), ts, step) for k, v in metrics.items()])
-
-    def _log(self, metrics) -> None:
-        with faults(self.uri, self.run_id):
-            self.client.log_batch(self.run_id, metrics=metrics)  # split into the store's limits by MLflow
+        with faults(self.uri, self.run_id):  # one call, split into the store's limits by MLflow
+            self.client.log_batch(self.run_id, metrics=[Metric(*m) for m in metrics])
 
     def set_tags(self, tags: dict[str, str]) -> None:
         from mlflow.entities import RunTag
@@ -209,70 +303,19 @@ class RunTracker:
         with faults(self.uri, self.run_id):
             self.client.log_artifacts(self.run_id, str(local_dir), artifact_path)
 
-    def log_result(self, result: RunResult, wall_seconds: float, drawer=None) -> dict[str, float]:
-        """Summary metrics, series, arrays and figures of a finished training run.
+    def log_record(self, record: RunRecord, folder: str | Path) -> None:
+        """A run's metrics and tags, and the files of ``folder`` (its artifacts, in one call)."""
+        self._log(record.metrics)
+        if record.tags:
+            self.set_tags(record.tags)
+        self.log_artifacts(folder)
 
-        ``drawer``: a :class:`mcq.figure_worker.FigureWorker` started before the tracker, which
-        draws the figures instead of this process.
-        """
-        from mlflow.entities import Metric
-
-        t0 = time.perf_counter()
-        s = result.settings
-        summary = summary_metrics(result.rewards, result.lengths, result.won, s.run.wins_to_solve)
-        summary.update(
-            wall_seconds=wall_seconds,
-            steps_per_second=result.steps_total / result.train_seconds if result.train_seconds > 0 else 0.0,
-            states_visited=result.states_visited,
-            q_table_bytes=result.q_table_bytes,
-        )
-        eval_summary, eval_series = result_eval_metrics(result)  # greedy evaluation: scalars and series
-        summary.update(eval_summary)
-        ts = int(time.time() * 1000)
-        series = [Metric(k, float(v), ts, 0) for k, v in summary.items()]
-        k = s.tracking.series_every
-        eps = np.arange(k, result.episodes + 1, k)
-        series += [Metric("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards[k - 1 :: k])]
-        series += [Metric("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons[k - 1 :: k])]
-        steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
-        for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
-            series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
-        for name, (steps, vals) in eval_series.items():
-            series += [Metric(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
-        self._log(series)
-        self.timings["metrics"] = time.perf_counter() - t0
-
-        t0 = time.perf_counter()
-        import yaml
-
-        with tempfile.TemporaryDirectory() as tmp:
-            d = Path(tmp)
-            (d / "config.yaml").write_text(yaml.safe_dump(s.to_dict(), sort_keys=False))
-            write_episodes(result, d / "episodes.npz")
-            write_q_table(result, d / "q_table.npz")
-            write_trajectories(result, d / "trajectories.npz")
-            write_evaluation(result, d / "eval.npz")
-            self.log_artifacts(d)
-        self.timings["artifacts"] = time.perf_counter() - t0
-
-        from mcq.memory import figures_fit
-
-        if self.figures and not figures_fit(s):
-            # The x-v projection of a grid this fine cannot be held; the run itself is whole.
-            self.set_tags({"mcq.figures_skipped": "the Q-table projection does not fit in memory"})
-        elif self.figures:
-            t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory() as tmp:  # drawn into one folder, logged in one call
-                if drawer is None or not drawer.draw(result, tmp):
-                    from mcq.gc_pause import held
-
-                    with held():  # matplotlib's import: long-lived objects (mcq.gc_pause)
-                        from mcq.figures import save_run_figures
-
-                    save_run_figures(result, tmp)
-                self.log_artifacts(tmp, "figures")
-            self.timings["figures"] = time.perf_counter() - t0
-        return summary
+    def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
+        """Summary metrics, series, arrays and figures of a finished training run; returns the summary."""
+        with tempfile.TemporaryDirectory() as tmp:  # written into one folder, logged in one call
+            record = result_record(result, wall_seconds, Path(tmp), self.figures)
+            self.log_record(record, tmp)
+        return record.summary
 
 
 def _param_value(v) -> str:

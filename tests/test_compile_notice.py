@@ -41,3 +41,27 @@ def test_a_run_from_the_cache_is_quiet(tmp_path):
     warm = subprocess.run(ARGS, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert warm.returncode == 0, warm.stderr
     assert MESSAGE not in warm.stderr
+
+
+def test_a_first_call_says_it_compiles_after_seconds_of_cpu_not_of_waiting(monkeypatch):
+    """The second sign: a call that has used AFTER_SECONDS of CPU (compiling), not one that waited
+    that long for a busy machine's cores (here: sleeping, which uses none)."""
+    import io
+    import types
+
+    from mcq import compile_notice as notice
+
+    monkeypatch.setattr(notice, "AFTER_SECONDS", 0.3)
+    monkeypatch.setattr(notice, "POLL_SECONDS", 0.05)
+    uncached = types.SimpleNamespace(overloads={})  # no cache to look at: only the clock tells
+    waited = io.StringIO()
+    with notice.compile_notice(uncached, waited):
+        time.sleep(0.8)
+    assert waited.getvalue() == ""
+    busy = io.StringIO()
+    with notice.compile_notice(uncached, busy):
+        end = time.thread_time() + 0.8
+        while time.thread_time() < end:
+            pass
+        time.sleep(0.2)  # the watcher's next look
+    assert busy.getvalue() == MESSAGE + "\n"
