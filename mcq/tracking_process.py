@@ -264,19 +264,22 @@ def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str,
     try:
         run = RunTracker(tracking, name, params, tags)
     except StoreError as exc:
-        conn.send(("failed", fields(exc)))
+        _tell(conn, "failed", fields(exc))
         return
     except KeyboardInterrupt as exc:  # the run, if it was created, is ended KILLED
         killed = getattr(exc, "killed_runs", [None])
-        conn.send(("ended", (killed[0], None, "KILLED" if killed[0] else None)))
+        _tell(conn, "ended", (killed[0], None, "KILLED" if killed[0] else None))
         return
     except BaseException:
-        conn.send(("error", traceback.format_exc()))
+        _tell(conn, "error", traceback.format_exc())
         return
-    conn.send(("opened", (run.run_id, run.experiment_id)))
     try:
+        _tell(conn, "opened", (run.run_id, run.experiment_id))
         while True:
-            kind, payload = conn.recv()
+            try:
+                kind, payload = conn.recv()
+            except (EOFError, OSError):  # closed, or reset when the command died with our answer unread
+                raise _CommandGone from None
             if kind == "end":
                 outcome = payload
                 break
@@ -284,22 +287,31 @@ def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str,
             try:
                 run.log_record(record, folder)
             except StoreError as exc:
-                conn.send(("failed", fields(exc)))
+                _tell(conn, "failed", fields(exc))
                 raise
-            conn.send(("logged", None))
-    except EOFError:  # the command was killed outright
+            _tell(conn, "logged", None)
+    except _CommandGone:  # killed outright
         outcome = ("KILLED", (KILLED_REASON_TAG, killed_reason(parent)), False)
     except BaseException as exc:  # its own Ctrl-C or SIGTERM, a store fault, a bug
         outcome = (*run_outcome(type(exc), exc), isinstance(exc, StoreError))
         if not isinstance(exc, (KeyboardInterrupt, StoreError)):
-            conn.send(("error", traceback.format_exc()))
+            _tell(conn, "error", traceback.format_exc())
     with deferred():  # the end and the answer that says it, held against a signal
         try:
             ended = run.end(*outcome)
         except StoreError as exc:  # FINISHED refused
-            conn.send(("failed", fields(exc)))
+            _tell(conn, "failed", fields(exc))
             ended = False
-        try:
-            conn.send(("ended", (run.run_id, run.experiment_id, outcome[0] if ended else None)))
-        except OSError:
-            pass
+        _tell(conn, "ended", (run.run_id, run.experiment_id, outcome[0] if ended else None))
+
+
+class _CommandGone(Exception):
+    """The command's end of the pipe has closed."""
+
+
+def _tell(conn, kind: str, payload) -> None:
+    """Send to the command, which may be gone (then the next read says so: the run ends KILLED)."""
+    try:
+        conn.send((kind, payload))
+    except OSError:
+        pass

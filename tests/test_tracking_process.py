@@ -1,0 +1,132 @@
+"""``python -m mcq``'s run tracked by its forked child: what it logs, how it ends, and that the
+child never outlives its use. Real processes, real signals, real SQLite stores."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from lifecycle_support import LONG_RUN, catches_sigterm, copy_store, env, runs, start, stop, wait_for
+from mlflow.tracking import MlflowClient
+
+from mcq.cli import tracked_run
+from mcq.store import KILLED_REASON_TAG, PID_START_TAG, PID_TAG
+
+pytestmark = pytest.mark.slow  # real processes that import MLflow
+
+TIMING = {"wall_seconds", "steps_per_second", "eval_seconds", "train_seconds"}
+"""Metrics that measure the run's own time, which differs between any two runs."""
+
+
+def _session(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (the command's, started as a session leader)."""
+    members = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            members.append(int(pid))
+    return members
+
+
+def _artifacts(client: MlflowClient, run_id: str, path: str | None = None) -> list[str]:
+    found = []
+    for f in client.list_artifacts(run_id, path):
+        found += _artifacts(client, run_id, f.path) if f.is_dir else [f.path]
+    return sorted(found)
+
+
+def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose):
+    (tmp_path / "cmd").mkdir()
+    args = ["run.max_episodes=40", "run.record_every=10"]
+    proc = start(tmp_path / "cmd", *args)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert _session(proc.pid) == []  # the child has ended with the command
+    here = f"sqlite:///{tmp_path / 'here.db'}"
+    _, _, here_id = tracked_run(compose(*args, f"tracking.uri={here}"), show_progress=False, echo=lambda *_: None)
+
+    cmd_client, here_client = MlflowClient(f"sqlite:///{tmp_path / 'cmd' / 'mlflow.db'}"), MlflowClient(here)
+    [cmd_run] = cmd_client.search_runs([cmd_client.get_experiment_by_name("mcq").experiment_id])
+    here_run = here_client.get_run(here_id)
+    assert f"MLflow run {cmd_run.info.run_id} in experiment 'mcq'" in out
+    assert cmd_run.info.status == "FINISHED" and cmd_run.info.run_name == here_run.info.run_name
+    cmd_params, here_params = dict(cmd_run.data.params), dict(here_run.data.params)
+    assert cmd_params.pop("tracking.uri") == "sqlite:///mlflow.db" and here_params.pop("tracking.uri") == here
+    assert cmd_params == here_params
+    assert cmd_run.data.tags[PID_TAG] == str(proc.pid)  # the command's process, not its child's
+    skip = {PID_TAG, PID_START_TAG}
+    assert {k: v for k, v in cmd_run.data.tags.items() if k not in skip} == {
+        k: v for k, v in here_run.data.tags.items() if k not in skip
+    }
+    for key in set(cmd_run.data.metrics) | set(here_run.data.metrics):
+        cmd_series = [(m.step, m.value) for m in cmd_client.get_metric_history(cmd_run.info.run_id, key)]
+        here_series = [(m.step, m.value) for m in here_client.get_metric_history(here_id, key)]
+        assert len(cmd_series) == len(here_series) > 0, key
+        if key not in TIMING:
+            assert cmd_series == here_series, key
+    files = _artifacts(cmd_client, cmd_run.info.run_id)
+    assert files == _artifacts(here_client, here_id)
+    assert len([f for f in files if f.startswith("figures/") and f.endswith(".png")]) == 5
+
+
+def test_a_command_killed_outright_has_its_run_ended_killed_by_the_child(tmp_path, mlflow_template):
+    db = copy_store(mlflow_template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        os.kill(proc.pid, signal.SIGKILL)  # the command alone: its child stays to end the run
+        proc.wait(timeout=30)
+        wait_for(lambda: [s for _, s in runs(db)] == ["KILLED"], timeout=60)
+        wait_for(lambda: _session(proc.pid) == [], timeout=30)
+    finally:
+        stop(proc)
+    [(run_id, _)] = runs(db)
+    reason = MlflowClient(f"sqlite:///{db}").get_run(run_id).data.tags[KILLED_REASON_TAG]
+    assert f"process {proc.pid} " in reason
+
+
+def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
+    bad = subprocess.Popen(
+        [sys.executable, "-m", "mcq", "agent.alpha=7"],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env(),
+        start_new_session=True,
+    )
+    _, err = bad.communicate(timeout=120)
+    assert bad.returncode == 2 and "agent.alpha=7 is not allowed" in err
+    assert _session(bad.pid) == []
+    # Ctrl-C while Hydra starts: the command ends by os._exit, and its child with it.
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: catches_sigterm(proc.pid), poll=0.005)  # its child is forked by then
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.communicate(timeout=60)
+        wait_for(lambda: _session(proc.pid) == [], timeout=10)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130 and not (tmp_path / "mlflow.db").exists()
+
+
+def test_a_store_that_fails_stops_a_long_run_at_its_next_report(tmp_path):
+    uri = "http://127.0.0.1:1"
+    proc = start(tmp_path, *LONG_RUN, "run.max_episodes=100000000", f"tracking.uri={uri}")
+    started = time.monotonic()
+    try:
+        _, err = proc.communicate(timeout=120)
+    finally:
+        stop(proc)
+    seconds = time.monotonic() - started
+    lines = [line for line in err.splitlines() if line.strip() and "ep/s" not in line]
+    assert proc.returncode == 1 and len(lines) == 1, err
+    assert lines[0].startswith(f"mcq: error: tracking.uri={uri}: the tracking server does not answer")
+    assert seconds < 60, seconds  # 100 million episodes take many minutes: the fault stopped them
