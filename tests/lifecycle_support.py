@@ -109,3 +109,17 @@ def catches_sigterm(pid: int) -> bool:
     except OSError:
         pass
     return False
+
+
+def session_processes(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (a command started by :func:`start` leads its own):
+    the command's forked children too, which outlive it only if something is wrong."""
+    members = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            members.append(int(pid))
+    return members

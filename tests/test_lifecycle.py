@@ -18,6 +18,7 @@ from lifecycle_support import (
     copy_store,
     metric_count,
     runs,
+    session_processes,
     signal_and_wait,
     start,
     stop,
@@ -198,6 +199,7 @@ def test_a_signal_during_start_up_exits_cleanly_and_leaves_no_run(tmp_path, temp
     _assert_clean(err)
     assert "marked KILLED" not in err and "no run was in progress" in err
     assert all(status != "RUNNING" for _, status in runs(db))
+    wait_for(lambda: session_processes(proc.pid) == [], timeout=10)  # its tracking child ended with it
 
 
 @pytest.mark.slow

@@ -115,7 +115,7 @@ def _mcq(cwd, *args, prefix=(), timeout=120):
 
 def _assert_one_line(p, code: int, fragment: str, prog: str = "mcq") -> None:
     assert p.returncode == code, (p.stdout, p.stderr)
-    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    lines = [line for line in p.stderr.splitlines() if line.strip() and "ep/s" not in line]  # not the progress bar
     assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: tracking.uri="), p.stderr
     assert fragment in lines[0], lines[0]
 
@@ -152,8 +152,10 @@ def test_an_unwritable_folder_and_a_read_only_store(tmp_path, unprivileged, temp
 
 @pytest.mark.slow
 def test_a_tracking_server_nobody_runs_is_one_line_within_15_s(tmp_path):
+    """Even for a run of minutes: the command's tracking child meets the fault while the run
+    trains, and the run stops at its next progress report."""
     uri = "http://127.0.0.1:1"
-    p, seconds = _mcq(tmp_path, f"tracking.uri={uri}")
+    p, seconds = _mcq(tmp_path, f"tracking.uri={uri}", "run.max_episodes=100000000", "run.wins_to_solve=100000000")
     _assert_one_line(p, 1, "tracking.uri=http://127.0.0.1:1: the tracking server does not answer (Connection refused)")
     assert seconds < 15, seconds
     assert "Traceback" not in p.stderr and not (tmp_path / "mlflow.db").exists()

@@ -7,11 +7,9 @@ import os
 import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pytest
-from lifecycle_support import LONG_RUN, catches_sigterm, copy_store, env, runs, start, stop, wait_for
+from lifecycle_support import LONG_RUN, copy_store, env, runs, session_processes, start, stop, wait_for
 from mlflow.tracking import MlflowClient
 
 from mcq.cli import tracked_run
@@ -21,19 +19,6 @@ pytestmark = pytest.mark.slow  # real processes that import MLflow
 
 TIMING = {"wall_seconds", "steps_per_second", "eval_seconds", "train_seconds"}
 """Metrics that measure the run's own time, which differs between any two runs."""
-
-
-def _session(sid: int) -> list[int]:
-    """Live processes of session ``sid`` (the command's, started as a session leader)."""
-    members = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[3]) == sid and fields[0] != "Z":
-            members.append(int(pid))
-    return members
 
 
 def _artifacts(client: MlflowClient, run_id: str, path: str | None = None) -> list[str]:
@@ -49,7 +34,7 @@ def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose):
     proc = start(tmp_path / "cmd", *args)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    assert _session(proc.pid) == []  # the child has ended with the command
+    assert session_processes(proc.pid) == []  # the child has ended with the command
     here = f"sqlite:///{tmp_path / 'here.db'}"
     _, _, here_id = tracked_run(compose(*args, f"tracking.uri={here}"), show_progress=False, echo=lambda *_: None)
 
@@ -85,7 +70,7 @@ def test_a_command_killed_outright_has_its_run_ended_killed_by_the_child(tmp_pat
         os.kill(proc.pid, signal.SIGKILL)  # the command alone: its child stays to end the run
         proc.wait(timeout=30)
         wait_for(lambda: [s for _, s in runs(db)] == ["KILLED"], timeout=60)
-        wait_for(lambda: _session(proc.pid) == [], timeout=30)
+        wait_for(lambda: session_processes(proc.pid) == [], timeout=30)
     finally:
         stop(proc)
     [(run_id, _)] = runs(db)
@@ -94,6 +79,8 @@ def test_a_command_killed_outright_has_its_run_ended_killed_by_the_child(tmp_pat
 
 
 def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
+    """Bad input: the command returns, and ends its child. (A signal during start-up, which
+    ends the command by ``os._exit``, is tested with the other signals in test_lifecycle.)"""
     bad = subprocess.Popen(
         [sys.executable, "-m", "mcq", "agent.alpha=7"],
         cwd=tmp_path,
@@ -104,29 +91,4 @@ def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
     )
     _, err = bad.communicate(timeout=120)
     assert bad.returncode == 2 and "agent.alpha=7 is not allowed" in err
-    assert _session(bad.pid) == []
-    # Ctrl-C while Hydra starts: the command ends by os._exit, and its child with it.
-    proc = start(tmp_path, *LONG_RUN)
-    try:
-        wait_for(lambda: catches_sigterm(proc.pid), poll=0.005)  # its child is forked by then
-        os.killpg(proc.pid, signal.SIGINT)
-        proc.communicate(timeout=60)
-        wait_for(lambda: _session(proc.pid) == [], timeout=10)
-    finally:
-        stop(proc)
-    assert proc.returncode == 130 and not (tmp_path / "mlflow.db").exists()
-
-
-def test_a_store_that_fails_stops_a_long_run_at_its_next_report(tmp_path):
-    uri = "http://127.0.0.1:1"
-    proc = start(tmp_path, *LONG_RUN, "run.max_episodes=100000000", f"tracking.uri={uri}")
-    started = time.monotonic()
-    try:
-        _, err = proc.communicate(timeout=120)
-    finally:
-        stop(proc)
-    seconds = time.monotonic() - started
-    lines = [line for line in err.splitlines() if line.strip() and "ep/s" not in line]
-    assert proc.returncode == 1 and len(lines) == 1, err
-    assert lines[0].startswith(f"mcq: error: tracking.uri={uri}: the tracking server does not answer")
-    assert seconds < 60, seconds  # 100 million episodes take many minutes: the fault stopped them
+    assert session_processes(bad.pid) == []
