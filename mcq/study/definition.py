@@ -27,9 +27,12 @@ from omegaconf import MISSING
 from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
 from mcq.study.search_space import SearchSpace, parse_space
 
-__all__ = ["DEFINITION_KEYS", "StudySection", "StudyDefinition", "parse_definition", "baseline_config"]
+__all__ = ["DEFINITION_KEYS", "STUDY_ATTR", "StudySection", "StudyDefinition", "parse_definition", "baseline_config"]
 
 DEFINITION_KEYS = tuple("definition description n_trials seeds objective sampler pruner space baseline".split())
+STUDY_ATTR = "mcq.study"
+"""Study user attribute that its creator writes once the grid is queued: what it measures
+(:meth:`StudyDefinition.fingerprint`). Other commands wait for it before they start."""
 
 SAMPLERS = {"tpe": "TPE", "random": "Random", "grid": "Grid", "qmc": "QMC", "gp": "GP", "cmaes": "CmaEs"}
 """Short names of ``study.sampler._target_``: ``tpe`` is ``optuna.samplers.TPESampler``."""

@@ -4,23 +4,20 @@ A seed that never solves counts ``run.max_episodes`` plus a stated penalty, so t
 below every seed that solved. Each seed is one step for the pruner: the trial reports the
 running statistic (step = seeds done) or, for the Wilcoxon pruner, which pairs trials seed by
 seed, that seed's own value (step = the seed). The seeds' results are stored on the trial as
-they finish, so a pruned or failed trial keeps what it measured.
-
-The paper's fixed parameters (:class:`Baseline`) are scored the same way on the same seeds,
-so the gain from tuning is read off directly; the result is kept in the study, keyed by the
-configuration it measured, so a resume or a comparison does not train it again.
+they finish, so a pruned or failed trial keeps what it measured. The paper's parameters
+(:class:`Baseline`) are scored alike on the same seeds and kept in the study, keyed by the
+configuration they measured, so that a resume or a comparison does not train them again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import socket
 from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
+import optuna
 
 from mcq.metrics import result_eval_metrics, summary_metrics
 from mcq.settings import Settings, settings_from_dict
@@ -92,15 +89,13 @@ def evaluate(settings: Settings, defn: StudyDefinition, after_seed=None) -> tupl
 class TrialObjective:
     """The Optuna objective of a study; remembers the trial it runs (see :mod:`mcq.study.worker`)."""
 
-    def __init__(self, defn: StudyDefinition, run_cfg: dict, storage):
+    def __init__(self, defn: StudyDefinition, run_cfg: dict, storage, worker: str):
         self.defn, self.storage, self.per_seed_steps = defn, storage, defn.pruner.is_a("WilcoxonPruner")
         self.base = trial_settings(run_cfg, defn)
         self.trial_id: int | None = None
-        self.worker = f"{socket.gethostname()}:{os.getpid()}"
+        self.worker = worker
 
     def __call__(self, trial) -> float:
-        import optuna
-
         self.trial_id, defn = trial._trial_id, self.defn
         if defn.is_grid and "fixed_params" not in self.storage.get_trial_system_attrs(trial._trial_id):
             # Every grid point was queued at creation; Optuna's GridSampler would run a taken one again.

@@ -9,9 +9,15 @@ from __future__ import annotations
 
 from collections import Counter
 
+import numpy as np
+import optuna
+from optuna.study import StudyDirection
+from optuna.trial import TrialState
+
 from mcq.settings import ConfigError, Settings
-from mcq.study.definition import StudyDefinition, StudySection
+from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
 from mcq.study.objective import SEEDS_ATTR, latest_baseline
+from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
 
 __all__ = ["state_counts", "counted", "best_trial", "summary_table", "compare_studies"]
 
@@ -26,15 +32,11 @@ def state_counts(study) -> Counter:
 
 def counted(study, states=("COMPLETE", "PRUNED")) -> int:
     """Trials that count towards ``n_trials`` (or in ``states``)."""
-    counts = state_counts(study)
-    return sum(counts[s] for s in states)
+    return sum(state_counts(study)[s] for s in states)
 
 
 def best_trial(study):
     """The best complete trial, the first of equals (Optuna's ``best_trial`` leaves ties to the storage's order)."""
-    from optuna.study import StudyDirection
-    from optuna.trial import TrialState
-
     sign = 1 if study.direction == StudyDirection.MINIMIZE else -1
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     return min(done, key=lambda t: (sign * t.value, t.number)) if done else None
@@ -87,10 +89,6 @@ def summary_table(r: StudyResult, defn: StudyDefinition, settings: Settings) -> 
 
 
 def _load_bests(options: StudySection, defn: StudyDefinition) -> dict[str, StudyResult]:
-    import optuna
-
-    from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
-
     url = resolve_url(options.storage)
     path = sqlite_path(url)
     if path is not None and not path.exists():
@@ -125,7 +123,7 @@ def comparison_table(bests: dict[str, StudyResult], defn: StudyDefinition) -> st
                 *(fmt(b.params.get(k, "-")) for k in labels),
             ]
         )
-    objectives = [f"  {m}: {(b.study.user_attrs.get('mcq.study') or {}).get('objective')}" for m, b in bests.items()]
+    objectives = [f"  {m}: {(b.study.user_attrs.get(STUDY_ATTR) or {}).get('objective')}" for m, b in bests.items()]
     title = f"comparison of '{defn.definition}' studies: best trial vs the paper's shared fixed parameters"
     title += " on the same seeds"
     return "\n".join([title, *objectives, *_table(rows)])
@@ -136,8 +134,6 @@ def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
-    from optuna.trial import TrialState
 
     fig, (ax, hist) = plt.subplots(1, 2, figsize=(13, 5))
     w = 0.38
@@ -174,7 +170,6 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
         return None
     import matplotlib.pyplot as plt
 
-    from mcq.study.storage import resolve_url, shown_url
     from mcq.study.tracking import mlflow_name
     from mcq.tracking import RunTracker, run_tags
 

@@ -14,14 +14,18 @@ import time
 from contextlib import ExitStack
 from datetime import datetime
 
+import optuna
+from optuna.trial import TrialState
+
 from mcq.settings import ConfigError, Settings
-from mcq.study.definition import StudyDefinition, StudySection
+from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
+from mcq.study.objective import evaluate_baseline
+from mcq.study.results import StudyResult, counted, summary_table
+from mcq.study.storage import open_storage, resolve_url, shown_url
+from mcq.study.worker import WorkerJob, run_workers
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
-STUDY_ATTR = "mcq.study"
-"""Study user attribute that its creator writes once the grid is queued: what it measures.
-Other commands wait for it before they start."""
 READY_SECONDS = 60
 FINISHED = ("COMPLETE", "PRUNED", "FAIL")
 
@@ -32,10 +36,7 @@ def _say(line: str) -> None:
 
 def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw: dict):
     """(study, created): created by exactly one command (Optuna guarantees it) or loaded; refuses a changed one."""
-    import optuna
-
-    from mcq.study.storage import shown_url
-    from mcq.study.tracking import parent_attr
+    from mcq.study.tracking import parent_attr  # not at the top: it costs a study without MLflow half a second
 
     fingerprint = defn.fingerprint(run_cfg, raw)
     try:
@@ -74,9 +75,6 @@ def fail_stale(study, grace_seconds: int) -> None:
     trials with a heartbeat; a worker killed between asking for a trial and its first beat (while
     the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
     attribute): past the grace period it is failed and re-queued like a stale one."""
-    import optuna
-    from optuna.trial import TrialState
-
     optuna.storages.fail_stale_trials(study)
     storage = study._storage
     retry = storage.get_heartbeat_stale_trial_callback()
@@ -92,8 +90,6 @@ def fail_stale(study, grace_seconds: int) -> None:
 
 def _wait_for_running(study, options: StudySection, echo) -> None:
     """Wait for trials still running elsewhere; a dead worker's goes stale after the grace period."""
-    from optuna.trial import TrialState
-
     for waited in itertools.count():
         fail_stale(study, options.grace_seconds)
         if not (running := study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
@@ -110,13 +106,6 @@ def run_study(
     run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=_say
 ) -> int:
     """The whole invocation; returns the command's exit code."""
-    import optuna
-
-    from mcq.study.objective import evaluate_baseline
-    from mcq.study.results import StudyResult, counted, summary_table
-    from mcq.study.storage import open_storage, resolve_url, shown_url
-    from mcq.study.worker import WorkerJob, run_workers
-
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     started = time.perf_counter()
     url = resolve_url(options.storage)
@@ -139,7 +128,7 @@ def run_study(
                 from mcq.study.tracking import StudyTracking
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
-                stack.enter_context(tracker)
+                stack.enter_context(tracker.run)  # RunTracker's lifecycle: FINISHED, KILLED or FAILED
                 echo(f"mcq.study: MLflow parent run {tracker.parent_id} at {settings.tracking.uri}")
 
         try:

@@ -16,11 +16,14 @@ import json
 import re
 import time
 
+from mlflow.entities import Metric, Param, RunTag
+from optuna.trial import TrialState
+
 from mcq.settings import Settings, TrackingSettings
 from mcq.store import faults, open_store
-from mcq.study.definition import DEFINITION_KEYS, StudyDefinition
+from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
-from mcq.tracking import RunTracker, run_tags
+from mcq.tracking import RunTracker, experiment_id, run_tags
 
 __all__ = ["mlflow_name", "parent_attr", "StudyTracking"]
 
@@ -67,8 +70,6 @@ class StudyTracking:
         attr = parent_attr(self.tracking)
         run_id = study.user_attrs.get(attr)
         deadline = time.monotonic() + (0 if created else PARENT_WAIT_SECONDS)
-        from mcq.study.runner import STUDY_ATTR
-
         creator_tracks_here = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # its parent is coming
         while run_id is None and time.monotonic() < deadline and creator_tracks_here:
             time.sleep(0.5)
@@ -90,16 +91,7 @@ class StudyTracking:
             self.run = RunTracker(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
             study.set_user_attr(attr, self.run.run_id)
         self.client, self.parent_id = self.run.client, self.run.run_id
-        from mcq.tracking import experiment_id
-
         self.experiment = experiment_id(self.client, self.tracking.experiment, self.tracking.uri)
-
-    def __enter__(self) -> StudyTracking:
-        self.run.__enter__()
-        return self
-
-    def __exit__(self, *exc) -> bool:
-        return self.run.__exit__(*exc)
 
     def _children(self) -> dict[int, list]:
         out: dict[int, list] = {}
@@ -114,14 +106,11 @@ class StudyTracking:
             for r in page:
                 if r.data.tags.get("optuna.trial", "").isdigit():
                     out.setdefault(int(r.data.tags["optuna.trial"]), []).append(r)
-            token = page.token
-            if not token:
+            if not (token := page.token):
                 return out
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
-        from optuna.trial import TrialState
-
         with faults(self.tracking.uri, self.parent_id):
             done = {n for n, runs in self._children().items() if any(r.info.status != "RUNNING" for r in runs)}
             states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
@@ -136,8 +125,6 @@ class StudyTracking:
             return len(new)
 
     def _log_child(self, trial) -> None:
-        from mlflow.entities import Metric, Param, RunTag
-
         state, attrs = trial.state.name, trial.user_attrs
         tags = {
             **self.child_tags,
@@ -174,8 +161,6 @@ class StudyTracking:
 
     def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
-        from mlflow.entities import RunTag
-
         study, parent, counts, best = self.study, self.parent_id, result.counts, result.best
         metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
         metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}

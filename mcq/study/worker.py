@@ -1,11 +1,11 @@
 """One worker process: load the study and run Optuna's own loop, ``study.optimize``, until the budget.
 
 ``study.workers=N`` starts N of these (spawned: none inherits another's database connections);
-with one, it runs in the command's own process. Optuna does the rest: the heartbeat, failing
-stale trials before each new one (the storage's ``RetryHeartbeatStaleTrialCallback`` queues
-their parameters again), WAITING trials before sampling, and ``MaxTrialsCallback`` once
-COMPLETE + PRUNED reach ``n_trials``; each worker stops at its next trial boundary, so a study
-ends with at most ``workers - 1`` trials more. What Optuna cannot do is written here, small:
+with one, it runs in the command's own process. Optuna does the rest: the heartbeat and the
+re-run of stale trials (:mod:`mcq.study.storage`), WAITING trials before sampling, and
+``MaxTrialsCallback`` once COMPLETE + PRUNED reach ``n_trials``; each worker stops at its next
+trial boundary, so a study ends with at most ``workers - 1`` trials more. Written here, as
+Optuna cannot do it:
 
 - the sampler's seed per process (:func:`process_seed`), recorded in the study;
 - a worker stopped (SIGSTOP, a suspended laptop) past the grace period finds its trial failed
@@ -19,6 +19,7 @@ ends with at most ``workers - 1`` trials more. What Optuna cannot do is written 
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import signal
 import socket
@@ -28,10 +29,15 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
+import optuna
+from optuna.study import MaxTrialsCallback
+from optuna.trial import TrialState
 
+from mcq import signals
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
+from mcq.study.storage import open_storage
 
 __all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers"]
 
@@ -66,8 +72,6 @@ def process_seed(job: WorkerJob, index: int) -> tuple[int, list[int]]:
 
 
 def _own_errors(study) -> int:
-    from optuna.trial import TrialState
-
     errors = [t.user_attrs.get(ERROR_ATTR) for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,))]
     return sum(1 for e in errors if e and not e.startswith("interr"))
 
@@ -85,12 +89,6 @@ def _line(study_name: str, t) -> str:
 
 def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     """Optimise until the study has ``n_trials``; raises KeyboardInterrupt when interrupted."""
-    import optuna
-    from optuna.study import MaxTrialsCallback
-    from optuna.trial import TrialState
-
-    from mcq.study.storage import open_storage
-
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # the line per trial replaces Optuna's (and its traceback)
     defn, most_errors = job.definition, FAILURES_PER_TRIAL * job.definition.n_trials
     storage = open_storage(job.storage_url, job.heartbeat_seconds, job.grace_seconds)
@@ -99,7 +97,7 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     study = optuna.load_study(study_name=job.study_name, storage=storage, sampler=sampler, pruner=pruner)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     study.set_user_attr(f"mcq.sampler_seed.{worker}", {"seed": seed, "from": [defn.sampler.seed, *unique]})
-    objective = TrialObjective(defn, job.run_cfg, storage)
+    objective = TrialObjective(defn, job.run_cfg, storage, worker)
 
     def grid_done(study) -> bool:  # every point was queued at creation: nothing left to sample
         return defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
@@ -137,8 +135,6 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
 
 def _process_main(job: WorkerJob, index: int) -> None:
     """Entry point of a spawned worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line)."""
-    from mcq import signals
-
     signals.install()
     try:
         run_worker(job, index, echo=lambda s: print(s, flush=True))
@@ -149,7 +145,7 @@ def _process_main(job: WorkerJob, index: int) -> None:
         sys.exit(1)
 
 
-def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) -> list[str]:
+def run_workers(job: WorkerJob, n: int, echo, on_start, tick) -> list[str]:
     """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
 
     ``on_start()`` runs while the worker processes start, so that this process's own set-up
@@ -157,13 +153,8 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
     the terminal itself; a SIGTERM sent to this command alone is passed on to them. Either way
     this raises KeyboardInterrupt once every worker has ended.
     """
-    import multiprocessing as mp
-
-    from mcq import signals
-
     if n == 1:
-        if on_start is not None:
-            on_start()
+        on_start()
         run_worker(job, 0, echo)
         return []
     stop: list[int] = []
@@ -182,8 +173,7 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
         for p in procs:
             p.start()
         try:
-            if on_start is not None:
-                on_start()
+            on_start()
         except BaseException:
             for p in procs:
                 p.terminate()  # SIGTERM: each ends its trial as interrupted
@@ -192,7 +182,7 @@ def run_workers(job: WorkerJob, n: int, echo=print, on_start=None, tick=None) ->
         for p in procs:
             while p.exitcode is None:
                 p.join(job.heartbeat_seconds)
-                if tick is not None and p.exitcode is None:
+                if p.exitcode is None:
                     tick()
     finally:
         for s, h in old.items():
