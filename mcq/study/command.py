@@ -6,8 +6,7 @@ definition under ``study``. The definitions live in ``studies/``, beside ``conf/
 definition is an experiment, not a building block of a run; each file is registered as an option
 of the ConfigStore group ``study``, so ``study.<key>=...`` overrides it like any config value. A
 file that does not parse is registered empty with its error, so that only its own study fails
-(naming file and line) while the others and ``--help`` still work. Exit codes: 0 done, 1 the
-storage is down or the study fell short of ``n_trials``, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
+(naming file and line) while the others and ``--help`` still work.
 """
 
 from __future__ import annotations
@@ -15,13 +14,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
+from mcq.entry import CONF_DIR, EXIT_FAILED, OPTION_NOTES, App, fail, run
 from mcq.settings import ConfigError, Settings
 
 __all__ = ["APP", "STUDIES_DIR", "StudyCommand", "main", "validate", "study_names"]
-
-EXIT_STORAGE_DOWN = 1
-
 
 STUDIES_DIR = CONF_DIR.parent / "studies"
 BROKEN: dict[str, str] = {}
@@ -66,16 +62,15 @@ def register_studies(folder: Path | None = None) -> None:
 
 
 class StudyCommand(NamedTuple):
-    """A composed study command line, checked."""
+    """A composed study command line, checked: what :func:`~mcq.study.runner.run_study` takes."""
 
     run_cfg: dict
-    """The run config every trial starts from."""
     raw: dict
     """The ``study`` section as composed (what the parent run logs and the fingerprint hashes)."""
     defn: Any
     """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
     options: Any
-    """The :class:`~mcq.study.definition.StudySection`, whose options say how this invocation runs it."""
+    """The :class:`~mcq.study.definition.StudySection`: its options say how this invocation runs it."""
     settings: Settings
 
 
@@ -113,7 +108,7 @@ def _job(command: StudyCommand) -> int:
 
         return run_study(*command)
     except StorageDown as exc:
-        return fail(APP.prog, exc, EXIT_STORAGE_DOWN)
+        return fail(APP.prog, exc, EXIT_FAILED)
     except ConfigError as exc:  # found only once the storage is open (a changed study, no such study)
         return fail(APP.prog, exc)
 

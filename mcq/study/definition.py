@@ -5,11 +5,9 @@ experiment) says what is measured: space, seeds, objective, sampler, pruner, n_t
 options of one invocation (storage, workers, ...; their values in ``conf/study_config.yaml``)
 change nothing a trial measures, so a study can be resumed with other ones; the measured parts
 are fingerprinted (:meth:`StudyDefinition.fingerprint`) and a resumed study must match them.
-
-The section is a structured config (:class:`StudySection`) that OmegaConf checks once composed,
-not while (Hydra's ``~study.sampler`` must be able to drop a key before ``+study.sampler=...``).
-Samplers and pruners are any Optuna class, built by Hydra from ``_target_`` (a short name below
-or a class path) and keyword arguments: mcq keeps no registry of what each class accepts.
+The section is checked by OmegaConf once composed, not while (Hydra's ``~study.sampler`` must
+be able to drop a key before ``+study.sampler=...``). Samplers and pruners are any Optuna class,
+built by Hydra from ``_target_`` (a short name below or a class path) and keyword arguments.
 """
 
 from __future__ import annotations
@@ -18,11 +16,11 @@ import functools
 import hashlib
 import inspect
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, ClassVar, Optional
 
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
 from mcq.study.search_space import SearchSpace, parse_space
@@ -112,6 +110,11 @@ class StudySection(_Section):
         for key in ("name", "storage"):
             if getattr(self, key) is not None and not getattr(self, key).strip():
                 raise ConfigError(f"study.{key}", getattr(self, key), "allowed: a non-empty value, or null")
+        given = self.seeds  # a count or a list; type(), not isinstance(): True is no count
+        seeds = tuple(range(given) if type(given) is int else given if isinstance(given, list) else ())
+        if not seeds or any(type(s) is not int or s < 0 for s in seeds) or len(set(seeds)) < len(seeds):
+            raise ConfigError("study.seeds", given, "allowed: a count >= 1, or a non-empty list of distinct seeds >= 0")
+        self.seeds = seeds
         if len(set(self.compare)) != len(self.compare):
             raise ConfigError("study.compare", self.compare, "allowed: modality labels, each once: [fm0,fm1]")
         if self.grace_seconds <= self.heartbeat_seconds:
@@ -184,7 +187,7 @@ class StudyDefinition:
     sampler: Algorithm
     pruner: Algorithm
     space: SearchSpace
-    baseline: dict = field(default_factory=dict)
+    baseline: dict
 
     @property
     def is_grid(self) -> bool:
@@ -214,26 +217,14 @@ class StudyDefinition:
         return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def describe_objective(self, settings: Settings) -> str:
-        o = self.objective
-        seeds = ",".join(map(str, self.seeds))
-        if o.metric == "final_eval_success":
+        o, seeds = self.objective, ",".join(map(str, self.seeds))
+        if o.direction == "maximize":
             return f"{o.statistic} {o.metric} over seeds {seeds}, maximised"
         return (
             f"{o.statistic} {o.metric} over seeds {seeds}, minimised "
             f"(an unsolved seed counts run.max_episodes {settings.run.max_episodes} "
             f"+ penalty {o.unsolved_penalty:g} = {self.unsolved_value(settings):g})"
         )
-
-
-def _seeds(value) -> tuple[int, ...]:
-    if isinstance(value, int) and not isinstance(value, bool):
-        seeds = tuple(range(value))
-    else:
-        seeds = tuple(value) if isinstance(value, (list, tuple)) else ()
-    bad = any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds)
-    if not seeds or bad or len(set(seeds)) < len(seeds):
-        raise ConfigError("study.seeds", value, "allowed: a count >= 1, or a non-empty list of distinct seeds >= 0")
-    return seeds
 
 
 def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -> StudyDefinition:
@@ -268,15 +259,9 @@ def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -
         settings_from_dict(baseline_config(run_cfg, section.baseline))
     except ConfigError as exc:
         raise ConfigError(f"study.baseline.{exc.key}", exc.value, exc.allowed) from None
+    pruner = Algorithm.parse("study.pruner", section.pruner)
     defn = StudyDefinition(
-        section.definition,
-        n_trials,
-        _seeds(section.seeds),
-        objective,
-        sampler,
-        Algorithm.parse("study.pruner", section.pruner),
-        space,
-        section.baseline,
+        section.definition, n_trials, section.seeds, objective, sampler, pruner, space, section.baseline
     )
     defn.make_sampler(sampler.seed)
     defn.make_pruner()
@@ -285,6 +270,4 @@ def parse_definition(section: StudySection, run_cfg: dict, settings: Settings) -
 
 def baseline_config(run_cfg: dict, baseline: dict) -> dict:
     """The run config with the paper's fixed parameters (the definition's ``baseline`` overlay)."""
-    from omegaconf import OmegaConf
-
     return OmegaConf.to_container(OmegaConf.merge(run_cfg, baseline))

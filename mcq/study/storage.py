@@ -12,13 +12,17 @@ psycopg 3). A storage that cannot be reached or written is one line within secon
 
 from __future__ import annotations
 
-import importlib.util
 import time
+import warnings
 from pathlib import Path
 
 import optuna
+import sqlalchemy
+from optuna.exceptions import ExperimentalWarning
+from sqlalchemy.engine import make_url
 
 from mcq.settings import ConfigError
+from mcq.store import mlflow_uri
 
 __all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
 
@@ -42,36 +46,27 @@ class StorageDown(RuntimeError):
 
 def resolve_url(storage: str | None) -> str:
     """The storage URL, checked and with a driver that is installed (raises :class:`ConfigError`)."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
-
     url = storage or DEFAULT_STORAGE
     allowed = "allowed: sqlite:///<file>, postgresql://user@host/db, postgresql+psycopg2://..."
     try:
         parsed = make_url(url)
-    except ArgumentError:
+    except sqlalchemy.exc.ArgumentError:
         raise ConfigError("study.storage", url, f"not a SQLAlchemy URL; {allowed}") from None
     backend = parsed.get_backend_name()
     if backend not in SUPPORTED:
         raise ConfigError("study.storage", shown_url(url), f"allowed backends: {', '.join(SUPPORTED)}; {allowed}")
     if backend == "sqlite" and (not parsed.database or parsed.database == ":memory:"):
         raise ConfigError("study.storage", url, "an in-memory SQLite cannot be shared or resumed; " + allowed)
-    if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg") is None:
-        url = parsed.set(drivername="postgresql+psycopg2").render_as_string(hide_password=False)  # mcq's driver
-    return url
+    return mlflow_uri(url)  # MLflow's stores and Optuna's are SQLAlchemy URLs alike
 
 
 def sqlite_path(url: str) -> Path | None:
-    from sqlalchemy.engine import make_url
-
     parsed = make_url(url)
     return Path(parsed.database) if parsed.get_backend_name() == "sqlite" else None
 
 
 def shown_url(url: str) -> str:
     """The URL with any password masked, for messages and MLflow."""
-    from sqlalchemy.engine import make_url
-
     try:
         return make_url(url).render_as_string(hide_password=True)
     except Exception:
@@ -91,28 +86,17 @@ class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
 
 
 def experimental_once() -> None:
-    """Show each of Optuna's ExperimentalWarnings once per process (a hook on ``warnings.showwarning``).
-
-    The study needs experimental features Optuna offers no other way to (the heartbeat, the
-    WilcoxonPruner, the matplotlib figures). Python's own "once" cannot hold: it forgets what it
-    showed whenever the filters change, which ``study.optimize`` does before every trial (a
-    ``catch_warnings`` around its ``fail_stale_trials``), and a process builds a sampler,
-    pruner and storage more than once.
-    """
-    import warnings
-
-    from optuna.exceptions import ExperimentalWarning
-
+    """Show each of Optuna's ExperimentalWarnings (the heartbeat, the WilcoxonPruner, the figures)
+    once per process. Python's own "once" forgets what it showed whenever the filters change,
+    which ``study.optimize`` does before every trial, and a process opens a storage more than once."""
     show = warnings.showwarning
     if getattr(show, "shown", None) is not None:
         return
 
     def once(message, category, *args, **kwargs):
-        if issubclass(category, ExperimentalWarning):
-            if str(message) in once.shown:
-                return
+        if not issubclass(category, ExperimentalWarning) or str(message) not in once.shown:
             once.shown.add(str(message))
-        show(message, category, *args, **kwargs)
+            show(message, category, *args, **kwargs)
 
     once.shown = set()
     warnings.showwarning = once
@@ -120,8 +104,6 @@ def experimental_once() -> None:
 
 def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
     """An :class:`optuna.storages.RDBStorage` with the heartbeat on and stale trials re-queued."""
-    import sqlalchemy
-
     experimental_once()
     path = sqlite_path(url)
     connect_args = {"timeout": SQLITE_LOCK_SECONDS} if path else {"connect_timeout": CONNECT_TIMEOUT_SECONDS}
