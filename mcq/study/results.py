@@ -16,14 +16,14 @@ from optuna.trial import TrialState
 
 from mcq.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
-from mcq.study.objective import SEEDS_ATTR, latest_baseline
+from mcq.study.objective import SEEDS_ATTR, Baseline, latest_baseline
 from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
 
 __all__ = ["state_counts", "counted", "best_trial", "summary_table", "compare_studies"]
 
 
 def fmt(v) -> str:
-    return f"{v:.6g}" if isinstance(v, float) else str(v)
+    return "-" if v is None else f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def state_counts(study) -> Counter:
@@ -58,8 +58,9 @@ def _solved_text(results) -> str:
 class StudyResult:
     """A study's counts and best trial (its config values and seeds), and the paper's baseline beside it."""
 
-    def __init__(self, study, defn: StudyDefinition, baseline=None):
-        self.study, self.counts, self.best, self.baseline = study, state_counts(study), best_trial(study), baseline
+    def __init__(self, study, defn: StudyDefinition, baseline: Baseline | None):
+        self.study, self.counts, self.best = study, state_counts(study), best_trial(study)
+        self.baseline = baseline or Baseline(None, [], {})  # value None: not evaluated
         self.value = self.best.value if self.best else None
         self.params = defn.space.from_optuna(self.best.params) if self.best else {}
         self.seeds = (self.best.user_attrs.get(SEEDS_ATTR) or []) if self.best else []
@@ -74,16 +75,15 @@ def summary_table(r: StudyResult, defn: StudyDefinition, settings: Settings) -> 
         + (f", {c['WAITING']} queued" if c["WAITING"] else "")
         + f"), modality {settings.modality.label}\nobjective: {defn.describe_objective(settings)}\n"
     )
-    paper_vals, paper_seeds = (paper.values, paper.seeds) if paper else ({}, [])
     rows = [["", "searched", f"best (trial {best.number})" if best else "best (none complete)", "paper"]]
     rows += [
-        [p.label, p.describe(), fmt(r.params.get(p.label, "-")), fmt(paper_vals.get(p.label, "-"))]
+        [p.label, p.describe(), fmt(r.params.get(p.label, "-")), fmt(paper.values.get(p.label, "-"))]
         for p in defn.space.params
     ]
     rows += [
-        ["objective", "", fmt(best.value) if best else "-", fmt(paper.value) if paper else "not evaluated"],
-        ["per seed", ",".join(map(str, defn.seeds)), _seeds_text(r.seeds), _seeds_text(paper_seeds)],
-        ["seeds solved", "", _solved_text(r.seeds), _solved_text(paper_seeds)],
+        ["objective", "", fmt(r.value), "not evaluated" if paper.value is None else fmt(paper.value)],
+        ["per seed", ",".join(map(str, defn.seeds)), _seeds_text(r.seeds), _seeds_text(paper.seeds)],
+        ["seeds solved", "", _solved_text(r.seeds), _solved_text(paper.seeds)],
     ]
     return head + "\n".join(_table(rows))
 
@@ -110,16 +110,16 @@ def comparison_table(bests: dict[str, StudyResult], defn: StudyDefinition) -> st
     labels = [p.label for p in defn.space.params]
     rows = [["modality", "trials c/p/f", "best", "paper", "best/paper", "solved", "paper solved", *labels]]
     for m, b in bests.items():
-        c, paper = b.counts, b.baseline.value if b.baseline else None
+        c, paper = b.counts, b.baseline.value
         rows.append(
             [
                 m,
                 f"{c['COMPLETE']}/{c['PRUNED']}/{c['FAIL']}",
-                fmt(b.value) if b.value is not None else "-",
-                fmt(paper) if paper is not None else "-",
+                fmt(b.value),
+                fmt(paper),
                 f"{b.value / paper:.3f}" if (b.value is not None and paper) else "-",
                 _solved_text(b.seeds),
-                _solved_text(b.baseline.seeds if b.baseline else []),
+                _solved_text(b.baseline.seeds),
                 *(fmt(b.params.get(k, "-")) for k in labels),
             ]
         )
@@ -136,12 +136,11 @@ def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
     import matplotlib.pyplot as plt
 
     fig, (ax, hist) = plt.subplots(1, 2, figsize=(13, 5))
-    w = 0.38
+    w, better = 0.38, np.minimum if defn.objective.direction == "minimize" else np.maximum
     for i, (m, b) in enumerate(bests.items()):
-        paper = b.baseline or (None, [], {})
         for x, value, seeds, colour, label in (
             (i - w / 2, b.value, b.seeds, "tab:blue", "tuned (best trial)"),
-            (i + w / 2, paper[0], paper[1], "tab:grey", "paper's parameters"),
+            (i + w / 2, b.baseline.value, b.baseline.seeds, "tab:grey", "paper's parameters"),
         ):
             if value is not None:
                 ax.bar(x, value, w, color=colour, label=label if i == 0 else None)
@@ -149,7 +148,7 @@ def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
                 ax.scatter(np.full(len(vals), x), vals, color="k", s=12, zorder=3)
         done = sorted(b.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number)
         if done:
-            best_so_far = np.minimum.accumulate([t.value for t in done])
+            best_so_far = better.accumulate([t.value for t in done])
             hist.step([t.number for t in done], best_so_far, where="post", label=m)
     ax.set_xticks(np.arange(len(bests)), list(bests))
     ax.set_ylabel(f"{defn.objective.statistic} {defn.objective.metric} (dots: seeds)")
@@ -183,7 +182,9 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
     }
     with RunTracker(settings.tracking, f"compare-{defn.definition}", {}, tags) as run:
         metrics = {mlflow_name(f"best_value.{m}"): b.value for m, b in bests.items() if b.value is not None}
-        metrics |= {mlflow_name(f"paper_value.{m}"): b.baseline.value for m, b in bests.items() if b.baseline}
+        metrics |= {
+            mlflow_name(f"paper_value.{m}"): b.baseline.value for m, b in bests.items() if b.baseline.value is not None
+        }
         run.log_metrics(metrics)
         run.client.log_text(run.run_id, table + "\n", "comparison.txt")
         fig = comparison_figure(bests, defn)

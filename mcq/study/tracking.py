@@ -171,7 +171,7 @@ class StudyTracking:
             tags = [RunTag("best_trial", str(best.number))]
             tags += [RunTag(mlflow_name(f"best.{k}"), str(v)) for k, v in result.params.items()]
             out["best"] = {"trial": best.number, "value": best.value, "params": result.params, "seeds": result.seeds}
-        if result.baseline is not None:
+        if result.baseline.value is not None:
             metrics["paper_value"] = result.baseline.value
             out["paper"] = result.baseline._asdict()
         with faults(self.tracking.uri, parent):
