@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, ClassVar, Optional
 
+from hydra.errors import InstantiationException
+from hydra.utils import get_class, instantiate
 from omegaconf import MISSING, OmegaConf
 
 from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
@@ -150,8 +152,6 @@ class Algorithm:
 
     @functools.cached_property
     def cls(self) -> type:
-        from hydra.utils import get_class
-
         try:
             return get_class(self.target)
         except (ImportError, ValueError):
@@ -169,9 +169,6 @@ class Algorithm:
 
     def build(self, **study_given):
         """The Optuna object (through Hydra: a keyword may be an object of its own, given by ``_target_``)."""
-        from hydra.errors import InstantiationException
-        from hydra.utils import instantiate
-
         try:
             return instantiate({"_target_": self.target, **dict(self.kwargs), **study_given})
         except InstantiationException as exc:

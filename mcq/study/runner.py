@@ -8,6 +8,7 @@ ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import time
@@ -22,16 +23,12 @@ from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
 from mcq.study.storage import open_storage, resolve_url, shown_url
-from mcq.study.worker import WorkerJob, run_workers
+from mcq.study.worker import WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
 READY_SECONDS = 60
 FINISHED = ("COMPLETE", "PRUNED", "FAIL")
-
-
-def _say(line: str) -> None:
-    print(line, flush=True)  # progress lines must show while workers run, also through a pipe
 
 
 def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw: dict):
@@ -103,7 +100,7 @@ def _wait_for_running(study, options: StudySection, echo) -> None:
 
 
 def run_study(
-    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=_say
+    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=say
 ) -> int:
     """The whole invocation; returns the command's exit code."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -134,7 +131,7 @@ def run_study(
         try:
             if counted(study) < defn.n_trials:
                 # the command fails stale trials too: a stopped worker's, once the others are done
-                tick = lambda: fail_stale(study, options.grace_seconds)  # noqa: E731
+                tick = functools.partial(fail_stale, study, options.grace_seconds)
                 for problem in run_workers(job, options.workers, echo, open_tracking, tick):
                     echo(f"mcq.study: {problem}")
             else:

@@ -66,11 +66,8 @@ def sqlite_path(url: str) -> Path | None:
 
 
 def shown_url(url: str) -> str:
-    """The URL with any password masked, for messages and MLflow."""
-    try:
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:
-        return url
+    """The URL (one :func:`resolve_url` accepted) with any password masked, for messages and MLflow."""
+    return make_url(url).render_as_string(hide_password=True)
 
 
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):

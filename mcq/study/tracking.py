@@ -16,6 +16,7 @@ import json
 import re
 import time
 
+import numpy as np
 from mlflow.entities import Metric, Param, RunTag
 from optuna.trial import TrialState
 
@@ -185,7 +186,6 @@ class StudyTracking:
 
             matplotlib.use("Agg")
             import matplotlib.pyplot as plt
-            import numpy as np
             import optuna.visualization.matplotlib as ovm
             from matplotlib.ticker import NullFormatter
 

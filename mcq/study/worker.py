@@ -19,6 +19,7 @@ Optuna cannot do it:
 
 from __future__ import annotations
 
+import functools
 import multiprocessing as mp
 import os
 import signal
@@ -39,9 +40,11 @@ from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
 from mcq.study.storage import open_storage
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "say"]
 
 FAILURES_PER_TRIAL = 10
+say = functools.partial(print, flush=True)
+"""How progress lines are printed: at once, so that they show while workers run, also through a pipe."""
 
 
 @dataclass(frozen=True)
@@ -76,17 +79,6 @@ def _own_errors(study) -> int:
     return sum(1 for e in errors if e and not e.startswith("interr"))
 
 
-def _line(study_name: str, t) -> str:
-    seconds = (t.datetime_complete - t.datetime_start).total_seconds() if t.datetime_complete else 0.0
-    if t.state.name == "COMPLETE":
-        what = f"complete, objective {t.value:g}"
-    elif t.state.name == "PRUNED":
-        what = f"pruned after {len(t.user_attrs.get(SEEDS_ATTR) or [])} seed(s)"
-    else:
-        what = f"FAILED: {t.user_attrs.get(ERROR_ATTR) or 'unknown error'}"
-    return f"mcq.study: {study_name} trial {t.number}: {what} ({seconds:.1f} s)"
-
-
 def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     """Optimise until the study has ``n_trials``; raises KeyboardInterrupt when interrupted."""
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # the line per trial replaces Optuna's (and its traceback)
@@ -102,9 +94,15 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     def grid_done(study) -> bool:  # every point was queued at creation: nothing left to sample
         return defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
 
-    def after_trial(study, trial) -> None:
-        echo(_line(job.study_name, trial))
-        if trial.state == TrialState.FAIL and _own_errors(study) >= most_errors:
+    def after_trial(study, t) -> None:  # the line per trial, and the stops Optuna's budget does not see
+        if t.state == TrialState.COMPLETE:
+            what = f"complete, objective {t.value:g}"
+        elif t.state == TrialState.PRUNED:
+            what = f"pruned after {len(t.user_attrs.get(SEEDS_ATTR) or [])} seed(s)"
+        else:
+            what = f"FAILED: {t.user_attrs.get(ERROR_ATTR) or 'unknown error'}"
+        echo(f"mcq.study: {job.study_name} trial {t.number}: {what} ({t.duration.total_seconds():.1f} s)")
+        if t.state == TrialState.FAIL and _own_errors(study) >= most_errors:
             echo(f"mcq.study: {job.study_name}: {most_errors} trials failed by their own error; stopping")
             study.stop()
         if grid_done(study):
@@ -137,7 +135,7 @@ def _process_main(job: WorkerJob, index: int) -> None:
     """Entry point of a spawned worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line)."""
     signals.install()
     try:
-        run_worker(job, index, echo=lambda s: print(s, flush=True))
+        run_worker(job, index, echo=say)
     except KeyboardInterrupt as exc:
         sys.exit(signals.exit_code(exc))
     except Exception as exc:
