@@ -12,10 +12,15 @@ file that does not parse is registered empty with its error, so that only its ow
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
+
+import yaml
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
 
 from mcq.entry import CONF_DIR, EXIT_FAILED, OPTION_NOTES, App, fail, run
-from mcq.settings import ConfigError, Settings
+from mcq.settings import ConfigError, Settings, section_from, settings_from_dict
+from mcq.study.definition import StudyDefinition, StudySection, parse_definition
 
 __all__ = ["APP", "STUDIES_DIR", "StudyCommand", "main", "validate", "study_names"]
 
@@ -30,9 +35,6 @@ def study_names(folder: Path | None = None) -> list[str]:
 
 def _load(path: Path):
     """The file as an OmegaConf mapping, or the one-line reason it is not one."""
-    import yaml
-    from omegaconf import DictConfig, OmegaConf
-
     try:
         node = OmegaConf.load(path)
     except yaml.YAMLError as exc:
@@ -46,8 +48,6 @@ def _load(path: Path):
 
 def register_studies(folder: Path | None = None) -> None:
     """Store every ``<folder>/<name>.yaml`` as ``study/<name>``; a broken one empty, its error in :data:`BROKEN`."""
-    from hydra.core.config_store import ConfigStore
-
     cs = ConfigStore.instance()
     cs.repo.pop("study", None)  # a file removed since the last registration is no study any more
     BROKEN.clear()
@@ -67,20 +67,16 @@ class StudyCommand(NamedTuple):
     run_cfg: dict
     raw: dict
     """The ``study`` section as composed (what the parent run logs and the fingerprint hashes)."""
-    defn: Any
-    """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
-    options: Any
-    """The :class:`~mcq.study.definition.StudySection`: its options say how this invocation runs it."""
+    defn: StudyDefinition
+    """What is measured."""
+    options: StudySection
+    """Its options say how this invocation runs the study."""
     settings: Settings
 
 
 def validate(cfg) -> StudyCommand:
     """A composed config (DictConfig or plain dict) as a :class:`StudyCommand`; raises :class:`ConfigError`."""
-    from omegaconf import DictConfig, OmegaConf
-
-    from mcq.settings import section_from, settings_from_dict
-    from mcq.study.definition import StudySection, parse_definition
-    from mcq.study.storage import experimental_once, resolve_url
+    from mcq.study.storage import experimental_once, resolve_url  # Optuna: not for --help
 
     experimental_once()  # before the sampler and pruner are built
     plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True) if isinstance(cfg, DictConfig) else cfg
