@@ -125,8 +125,8 @@ def run_study(
                 from mcq.study.tracking import StudyTracking
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
-                stack.enter_context(tracker.run)  # RunTracker's lifecycle: FINISHED, KILLED or FAILED
-                echo(f"mcq.study: MLflow parent run {tracker.parent_id} at {settings.tracking.uri}")
+                stack.enter_context(tracker)
+                echo(f"mcq.study: MLflow parent run {tracker.run_id} at {settings.tracking.uri}")
 
         try:
             if counted(study) < defn.n_trials:

@@ -48,20 +48,9 @@ def _ms(dt) -> int | None:
     return int(dt.timestamp() * 1000) if dt is not None else None
 
 
-class _ReopenedRun(RunTracker):
-    """:class:`RunTracker`'s lifecycle (FINISHED, KILLED on Ctrl-C, FAILED) for a parent run that exists."""
-
-    def __init__(self, tracking: TrackingSettings, run_id: str):
-        self.client = open_store(tracking.uri)  # its bounded waits and one-line faults, as every run's
-        self.uri, self.figures, self.timings = tracking.uri, False, {}
-        self.run_id = run_id
-        with faults(self.uri):
-            self.run = self.client.get_run(run_id)
-            self.client.update_run(run_id, status="RUNNING")
-
-
-class StudyTracking:
-    """The study's parent run for one invocation (a context manager), its sync and its final numbers."""
+class StudyTracking(RunTracker):
+    """The study's parent run for one invocation, with :class:`RunTracker`'s lifecycle (FINISHED,
+    KILLED on Ctrl-C, FAILED) also when it reopens the parent of a resumed study; its sync and final numbers."""
 
     def __init__(
         self, settings: Settings, study, defn: StudyDefinition, raw: dict, run_cfg: dict, storage: str, created
@@ -75,8 +64,12 @@ class StudyTracking:
         while run_id is None and time.monotonic() < deadline and creator_tracks_here:
             time.sleep(0.5)
             run_id = study.user_attrs.get(attr)
-        if run_id is not None:
-            self.run = _ReopenedRun(self.tracking, run_id)
+        if run_id is not None:  # what RunTracker.__init__ sets, for a run that exists
+            self.client = open_store(self.tracking.uri)  # its bounded waits and one-line faults, as every run's
+            self.uri, self.figures, self.timings, self.run_id = self.tracking.uri, False, {}, run_id
+            with faults(self.uri):
+                self.run = self.client.get_run(run_id)
+                self.client.update_run(run_id, status="RUNNING")
         else:
             tags = {
                 **run_tags(settings, "study"),
@@ -89,9 +82,8 @@ class StudyTracking:
                 "study.n_trials": str(defn.n_trials),
             }
             definition = {k: raw[k] for k in DEFINITION_KEYS if k in raw}
-            self.run = RunTracker(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
-            study.set_user_attr(attr, self.run.run_id)
-        self.client, self.parent_id = self.run.client, self.run.run_id
+            super().__init__(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
+            study.set_user_attr(attr, self.run_id)
         self.experiment = experiment_id(self.client, self.tracking.experiment, self.tracking.uri)
 
     def _children(self) -> dict[int, list]:
@@ -100,7 +92,7 @@ class StudyTracking:
         while True:
             page = self.client.search_runs(
                 [self.experiment],
-                filter_string=f"tags.`mlflow.parentRunId` = '{self.parent_id}'",
+                filter_string=f"tags.`mlflow.parentRunId` = '{self.run_id}'",
                 max_results=1000,
                 page_token=token,
             )
@@ -112,7 +104,7 @@ class StudyTracking:
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
-        with faults(self.tracking.uri, self.parent_id):
+        with faults(self.uri, self.run_id):
             done = {n for n, runs in self._children().items() if any(r.info.status != "RUNNING" for r in runs)}
             states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
             new = [t for t in self.study.get_trials(deepcopy=False, states=states) if t.number not in done]
@@ -129,7 +121,7 @@ class StudyTracking:
         state, attrs = trial.state.name, trial.user_attrs
         tags = {
             **self.child_tags,
-            "mlflow.parentRunId": self.parent_id,
+            "mlflow.parentRunId": self.run_id,
             "optuna.study": self.study.study_name,
             "optuna.trial": str(trial.number),
             "optuna.state": state,
@@ -162,7 +154,7 @@ class StudyTracking:
 
     def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
-        study, parent, counts, best = self.study, self.parent_id, result.counts, result.best
+        study, parent, counts, best = self.study, self.run_id, result.counts, result.best
         metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
         metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}
         metrics["trials_per_second"] = ran / wall if wall > 0 else 0.0
@@ -176,7 +168,7 @@ class StudyTracking:
             metrics["paper_value"] = result.baseline.value
             out["paper"] = result.baseline._asdict()
         with faults(self.tracking.uri, parent):
-            self.run.log_metrics(metrics)
+            self.log_metrics(metrics)
             self.client.log_batch(parent, tags=tags)
             self.client.log_text(parent, table + "\n", "summary.txt")
             self.client.log_text(parent, json.dumps(out, indent=2, default=str), "best.json")
