@@ -130,12 +130,11 @@ def comparison_table(bests: dict[str, StudyResult], defn: StudyDefinition) -> st
 
 
 def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
-    import matplotlib
+    """A plain Matplotlib figure, as :mod:`mcq.figures` draws: no pyplot, no backend, no global state."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax, hist) = plt.subplots(1, 2, figsize=(13, 5))
+    fig = Figure(figsize=(13, 5), layout="tight")
+    ax, hist = fig.subplots(1, 2)
     w, better = 0.38, np.minimum if defn.objective.direction == "minimize" else np.maximum
     for i, (m, b) in enumerate(bests.items()):
         for x, value, seeds, colour, label in (
@@ -156,7 +155,6 @@ def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
     ax.legend()
     hist.set(xlabel="trial", ylabel="best objective so far", title="optimisation history")
     hist.legend()
-    fig.tight_layout()
     return fig
 
 
@@ -167,8 +165,6 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
     echo(table)
     if not settings.tracking.enabled:
         return None
-    import matplotlib.pyplot as plt
-
     from mcq.study.tracking import mlflow_name
     from mcq.tracking import RunTracker, run_tags
 
@@ -187,8 +183,6 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
         }
         run.log_metrics(metrics)
         run.client.log_text(run.run_id, table + "\n", "comparison.txt")
-        fig = comparison_figure(bests, defn)
-        run.client.log_figure(run.run_id, fig, "figures/comparison.png")
-        plt.close(fig)
+        run.client.log_figure(run.run_id, comparison_figure(bests, defn), "figures/comparison.png")
     echo(f"mcq.study: comparison logged as MLflow run {run.run_id} in experiment '{settings.tracking.experiment}'")
     return run.run_id

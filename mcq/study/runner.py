@@ -8,11 +8,11 @@ ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import itertools
 import json
 import time
-from contextlib import ExitStack
 from datetime import datetime
 
 import optuna
@@ -78,11 +78,9 @@ def fail_stale(study, grace_seconds: int) -> None:
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         silent = (datetime.now() - t.datetime_start).total_seconds() > grace_seconds
         if "worker" not in t.user_attrs and silent:
-            try:
+            with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):  # another command got there first
                 if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
                     retry(study, storage.get_trial(t._trial_id))
-            except optuna.exceptions.UpdateFinishedTrialError:
-                pass  # another command got there first
 
 
 def _wait_for_running(study, options: StudySection, echo) -> None:
@@ -109,7 +107,7 @@ def run_study(
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = interrupted = baseline = None
-    with ExitStack() as stack:
+    with contextlib.ExitStack() as stack:
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
         before = counted(study, FINISHED)
