@@ -44,10 +44,6 @@ def parent_attr(tracking: TrackingSettings) -> str:
     return f"mlflow_parent_run.{key}"
 
 
-def _ms(dt) -> int | None:
-    return int(dt.timestamp() * 1000) if dt is not None else None
-
-
 class StudyTracking(RunTracker):
     """The study's parent run for one invocation, with :class:`RunTracker`'s lifecycle (FINISHED,
     KILLED on Ctrl-C, FAILED) also when it reopens the parent of a resumed study; its sync and final numbers."""
@@ -58,12 +54,10 @@ class StudyTracking(RunTracker):
         self.tracking, self.study, self.defn = settings.tracking, study, defn
         self.child_tags = {k: v for k, v in run_tags(settings, settings.engine).items() if k != "engine"}
         attr = parent_attr(self.tracking)
-        run_id = study.user_attrs.get(attr)
         deadline = time.monotonic() + (0 if created else PARENT_WAIT_SECONDS)
-        creator_tracks_here = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # its parent is coming
-        while run_id is None and time.monotonic() < deadline and creator_tracks_here:
+        coming = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # the creator tracks here too
+        while (run_id := study.user_attrs.get(attr)) is None and coming and time.monotonic() < deadline:
             time.sleep(0.5)
-            run_id = study.user_attrs.get(attr)
         if run_id is not None:  # what RunTracker.__init__ sets, for a run that exists
             self.client = open_store(self.tracking.uri)  # its bounded waits and one-line faults, as every run's
             self.uri, self.figures, self.timings, self.run_id = self.tracking.uri, False, {}, run_id
@@ -134,11 +128,11 @@ class StudyTracking(RunTracker):
             tags["optuna.retry_of"] = str(trial.system_attrs["failed_trial"])
         run = self.client.create_run(
             self.experiment,
-            start_time=_ms(trial.datetime_start),
+            start_time=int(trial.datetime_start.timestamp() * 1000),
             tags=tags,
             run_name=f"{self.study.study_name}-t{trial.number:04d}",
         )
-        ts = _ms(trial.datetime_complete) or int(time.time() * 1000)
+        ts = int(trial.datetime_complete.timestamp() * 1000)  # a finished trial has both times
         params = [Param(mlflow_name(k), str(v)) for k, v in self.defn.space.from_optuna(trial.params).items()]
         seeds = attrs.get(SEEDS_ATTR) or []
         metrics = [Metric("seeds_done", float(len(seeds)), ts, 0)]
