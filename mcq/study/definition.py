@@ -113,7 +113,7 @@ class StudySection(_Section):
             if getattr(self, key) is not None and not getattr(self, key).strip():
                 raise ConfigError(f"study.{key}", getattr(self, key), "allowed: a non-empty value, or null")
         given = self.seeds  # a count or a list; type(), not isinstance(): True is no count
-        seeds = tuple(range(given) if type(given) is int else given if isinstance(given, list) else ())
+        seeds = tuple(range(given) if type(given) is int else given if isinstance(given, (list, tuple)) else ())
         if not seeds or any(type(s) is not int or s < 0 for s in seeds) or len(set(seeds)) < len(seeds):
             raise ConfigError("study.seeds", given, "allowed: a count >= 1, or a non-empty list of distinct seeds >= 0")
         self.seeds = seeds
