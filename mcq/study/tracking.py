@@ -24,7 +24,7 @@ from mcq.settings import Settings, TrackingSettings
 from mcq.store import faults, open_store
 from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
-from mcq.tracking import RunTracker, experiment_id, run_tags
+from mcq.tracking import RunTracker, run_tags
 
 __all__ = ["mlflow_name", "parent_attr", "StudyTracking"]
 
@@ -60,7 +60,7 @@ class StudyTracking(RunTracker):
             time.sleep(0.5)
         if run_id is not None:  # what RunTracker.__init__ sets, for a run that exists
             self.client = open_store(self.tracking.uri)  # its bounded waits and one-line faults, as every run's
-            self.uri, self.figures, self.timings, self.run_id = self.tracking.uri, False, {}, run_id
+            self.uri, self.figures, self.run_id = self.tracking.uri, False, run_id
             with faults(self.uri):
                 self.run = self.client.get_run(run_id)
                 self.client.update_run(run_id, status="RUNNING")
@@ -78,14 +78,13 @@ class StudyTracking(RunTracker):
             definition = {k: raw[k] for k in DEFINITION_KEYS if k in raw}
             super().__init__(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
             study.set_user_attr(attr, self.run_id)
-        self.experiment = experiment_id(self.client, self.tracking.experiment, self.tracking.uri)
 
     def _children(self) -> dict[int, list]:
         out: dict[int, list] = {}
         token = None
         while True:
             page = self.client.search_runs(
-                [self.experiment],
+                [self.experiment_id],
                 filter_string=f"tags.`mlflow.parentRunId` = '{self.run_id}'",
                 max_results=1000,
                 page_token=token,
@@ -127,7 +126,7 @@ class StudyTracking(RunTracker):
         if "failed_trial" in trial.system_attrs:
             tags["optuna.retry_of"] = str(trial.system_attrs["failed_trial"])
         run = self.client.create_run(
-            self.experiment,
+            self.experiment_id,
             start_time=int(trial.datetime_start.timestamp() * 1000),
             tags=tags,
             run_name=f"{self.study.study_name}-t{trial.number:04d}",
@@ -152,18 +151,17 @@ class StudyTracking(RunTracker):
         metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
         metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}
         metrics["trials_per_second"] = ran / wall if wall > 0 else 0.0
-        out, tags = {"study": study.study_name}, []
+        out, tags = {"study": study.study_name}, {}
         if best is not None:
             metrics["best_value"] = best.value
-            tags = [RunTag("best_trial", str(best.number))]
-            tags += [RunTag(mlflow_name(f"best.{k}"), str(v)) for k, v in result.params.items()]
+            tags = {"best_trial": best.number, **{mlflow_name(f"best.{k}"): v for k, v in result.params.items()}}
             out["best"] = {"trial": best.number, "value": best.value, "params": result.params, "seeds": result.seeds}
         if result.baseline.value is not None:
             metrics["paper_value"] = result.baseline.value
             out["paper"] = result.baseline._asdict()
         with faults(self.tracking.uri, parent):
             self.log_metrics(metrics)
-            self.client.log_batch(parent, tags=tags)
+            self.set_tags(tags)
             self.client.log_text(parent, table + "\n", "summary.txt")
             self.client.log_text(parent, json.dumps(out, indent=2, default=str), "best.json")
             if not figures:
