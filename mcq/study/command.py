@@ -6,22 +6,23 @@ definition under ``study``. The definitions live in ``studies/``, beside ``conf/
 definition is an experiment, not a building block of a run; each file is registered as an option
 of the ConfigStore group ``study``, so ``study.<key>=...`` overrides it like any config value. A
 file that does not parse is registered empty with its error, so that only its own study fails
-(naming file and line) while the others and ``--help`` still work. Exit codes: 0 done, 1 the
-storage is down or the study fell short of ``n_trials``, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
+(naming file and line) while the others and ``--help`` still work.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
-from mcq.entry import CONF_DIR, OPTION_NOTES, App, fail, run
-from mcq.settings import ConfigError, Settings
+import yaml
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from mcq.entry import CONF_DIR, EXIT_FAILED, OPTION_NOTES, App, fail, run
+from mcq.settings import ConfigError, Settings, section_from, settings_from_dict
+from mcq.study.definition import StudyDefinition, StudySection, parse_definition
 
 __all__ = ["APP", "STUDIES_DIR", "StudyCommand", "main", "validate", "study_names"]
-
-EXIT_STORAGE_DOWN = 1
-
 
 STUDIES_DIR = CONF_DIR.parent / "studies"
 BROKEN: dict[str, str] = {}
@@ -34,9 +35,6 @@ def study_names(folder: Path | None = None) -> list[str]:
 
 def _load(path: Path):
     """The file as an OmegaConf mapping, or the one-line reason it is not one."""
-    import yaml
-    from omegaconf import DictConfig, OmegaConf
-
     try:
         node = OmegaConf.load(path)
     except yaml.YAMLError as exc:
@@ -50,8 +48,6 @@ def _load(path: Path):
 
 def register_studies(folder: Path | None = None) -> None:
     """Store every ``<folder>/<name>.yaml`` as ``study/<name>``; a broken one empty, its error in :data:`BROKEN`."""
-    from hydra.core.config_store import ConfigStore
-
     cs = ConfigStore.instance()
     cs.repo.pop("study", None)  # a file removed since the last registration is no study any more
     BROKEN.clear()
@@ -66,26 +62,21 @@ def register_studies(folder: Path | None = None) -> None:
 
 
 class StudyCommand(NamedTuple):
-    """A composed study command line, checked."""
+    """A composed study command line, checked: what :func:`~mcq.study.runner.run_study` takes."""
 
     run_cfg: dict
-    """The run config every trial starts from."""
     raw: dict
     """The ``study`` section as composed (what the parent run logs and the fingerprint hashes)."""
-    defn: Any
-    """The :class:`~mcq.study.definition.StudyDefinition`: what is measured."""
-    options: Any
-    """The :class:`~mcq.study.definition.StudySection`, whose options say how this invocation runs it."""
+    defn: StudyDefinition
+    """What is measured."""
+    options: StudySection
+    """Its options say how this invocation runs the study."""
     settings: Settings
 
 
 def validate(cfg) -> StudyCommand:
     """A composed config (DictConfig or plain dict) as a :class:`StudyCommand`; raises :class:`ConfigError`."""
-    from omegaconf import DictConfig, OmegaConf
-
-    from mcq.settings import section_from, settings_from_dict
-    from mcq.study.definition import StudySection, parse_definition
-    from mcq.study.storage import experimental_once, resolve_url
+    from mcq.study.storage import experimental_once, resolve_url  # Optuna: not for --help
 
     experimental_once()  # before the sampler and pruner are built
     plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True) if isinstance(cfg, DictConfig) else cfg
@@ -113,7 +104,7 @@ def _job(command: StudyCommand) -> int:
 
         return run_study(*command)
     except StorageDown as exc:
-        return fail(APP.prog, exc, EXIT_STORAGE_DOWN)
+        return fail(APP.prog, exc, EXIT_FAILED)
     except ConfigError as exc:  # found only once the storage is open (a changed study, no such study)
         return fail(APP.prog, exc)
 

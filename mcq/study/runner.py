@@ -8,34 +8,32 @@ ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import itertools
 import json
 import time
-from contextlib import ExitStack
 from datetime import datetime
 
+import optuna
+from optuna.trial import TrialState
+
 from mcq.settings import ConfigError, Settings
-from mcq.study.definition import StudyDefinition, StudySection
+from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
+from mcq.study.objective import evaluate_baseline
+from mcq.study.results import StudyResult, counted, summary_table
+from mcq.study.storage import open_storage, resolve_url, shown_url
+from mcq.study.worker import WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
-STUDY_ATTR = "mcq.study"
-"""Study user attribute that its creator writes once the grid is queued: what it measures.
-Other commands wait for it before they start."""
 READY_SECONDS = 60
 FINISHED = ("COMPLETE", "PRUNED", "FAIL")
 
 
-def _say(line: str) -> None:
-    print(line, flush=True)  # progress lines must show while workers run, also through a pipe
-
-
 def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw: dict):
     """(study, created): created by exactly one command (Optuna guarantees it) or loaded; refuses a changed one."""
-    import optuna
-
-    from mcq.study.storage import shown_url
-    from mcq.study.tracking import parent_attr
+    from mcq.study.tracking import parent_attr  # not at the top: it costs a study without MLflow half a second
 
     fingerprint = defn.fingerprint(run_cfg, raw)
     try:
@@ -74,26 +72,19 @@ def fail_stale(study, grace_seconds: int) -> None:
     trials with a heartbeat; a worker killed between asking for a trial and its first beat (while
     the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
     attribute): past the grace period it is failed and re-queued like a stale one."""
-    import optuna
-    from optuna.trial import TrialState
-
     optuna.storages.fail_stale_trials(study)
     storage = study._storage
     retry = storage.get_heartbeat_stale_trial_callback()
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         silent = (datetime.now() - t.datetime_start).total_seconds() > grace_seconds
         if "worker" not in t.user_attrs and silent:
-            try:
+            with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):  # another command got there first
                 if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
                     retry(study, storage.get_trial(t._trial_id))
-            except optuna.exceptions.UpdateFinishedTrialError:
-                pass  # another command got there first
 
 
 def _wait_for_running(study, options: StudySection, echo) -> None:
     """Wait for trials still running elsewhere; a dead worker's goes stale after the grace period."""
-    from optuna.trial import TrialState
-
     for waited in itertools.count():
         fail_stale(study, options.grace_seconds)
         if not (running := study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
@@ -107,23 +98,16 @@ def _wait_for_running(study, options: StudySection, echo) -> None:
 
 
 def run_study(
-    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=_say
+    run_cfg: dict, raw: dict, defn: StudyDefinition, options: StudySection, settings: Settings, echo=say
 ) -> int:
     """The whole invocation; returns the command's exit code."""
-    import optuna
-
-    from mcq.study.objective import evaluate_baseline
-    from mcq.study.results import StudyResult, counted, summary_table
-    from mcq.study.storage import open_storage, resolve_url, shown_url
-    from mcq.study.worker import WorkerJob, run_workers
-
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     started = time.perf_counter()
     url = resolve_url(options.storage)
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = interrupted = baseline = None
-    with ExitStack() as stack:
+    with contextlib.ExitStack() as stack:
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
         before = counted(study, FINISHED)
@@ -140,12 +124,12 @@ def run_study(
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
                 stack.enter_context(tracker)
-                echo(f"mcq.study: MLflow parent run {tracker.parent_id} at {settings.tracking.uri}")
+                echo(f"mcq.study: MLflow parent run {tracker.run_id} at {settings.tracking.uri}")
 
         try:
             if counted(study) < defn.n_trials:
                 # the command fails stale trials too: a stopped worker's, once the others are done
-                tick = lambda: fail_stale(study, options.grace_seconds)  # noqa: E731
+                tick = functools.partial(fail_stale, study, options.grace_seconds)
                 for problem in run_workers(job, options.workers, echo, open_tracking, tick):
                     echo(f"mcq.study: {problem}")
             else:

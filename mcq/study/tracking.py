@@ -16,9 +16,13 @@ import json
 import re
 import time
 
+import numpy as np
+from mlflow.entities import Metric, Param, RunTag
+from optuna.trial import TrialState
+
 from mcq.settings import Settings, TrackingSettings
 from mcq.store import faults, open_store
-from mcq.study.definition import DEFINITION_KEYS, StudyDefinition
+from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
 from mcq.tracking import RunTracker, run_tags
 
@@ -40,24 +44,9 @@ def parent_attr(tracking: TrackingSettings) -> str:
     return f"mlflow_parent_run.{key}"
 
 
-def _ms(dt) -> int | None:
-    return int(dt.timestamp() * 1000) if dt is not None else None
-
-
-class _ReopenedRun(RunTracker):
-    """:class:`RunTracker`'s lifecycle (FINISHED, KILLED on Ctrl-C, FAILED) for a parent run that exists."""
-
-    def __init__(self, tracking: TrackingSettings, run_id: str):
-        self.client = open_store(tracking.uri)  # its bounded waits and one-line faults, as every run's
-        self.uri, self.figures, self.timings = tracking.uri, False, {}
-        self.run_id = run_id
-        with faults(self.uri):
-            self.run = self.client.get_run(run_id)
-            self.client.update_run(run_id, status="RUNNING")
-
-
-class StudyTracking:
-    """The study's parent run for one invocation (a context manager), its sync and its final numbers."""
+class StudyTracking(RunTracker):
+    """The study's parent run for one invocation, with :class:`RunTracker`'s lifecycle (FINISHED,
+    KILLED on Ctrl-C, FAILED) also when it reopens the parent of a resumed study; its sync and final numbers."""
 
     def __init__(
         self, settings: Settings, study, defn: StudyDefinition, raw: dict, run_cfg: dict, storage: str, created
@@ -65,16 +54,16 @@ class StudyTracking:
         self.tracking, self.study, self.defn = settings.tracking, study, defn
         self.child_tags = {k: v for k, v in run_tags(settings, settings.engine).items() if k != "engine"}
         attr = parent_attr(self.tracking)
-        run_id = study.user_attrs.get(attr)
         deadline = time.monotonic() + (0 if created else PARENT_WAIT_SECONDS)
-        from mcq.study.runner import STUDY_ATTR
-
-        creator_tracks_here = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # its parent is coming
-        while run_id is None and time.monotonic() < deadline and creator_tracks_here:
+        coming = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # the creator tracks here too
+        while (run_id := study.user_attrs.get(attr)) is None and coming and time.monotonic() < deadline:
             time.sleep(0.5)
-            run_id = study.user_attrs.get(attr)
-        if run_id is not None:
-            self.run = _ReopenedRun(self.tracking, run_id)
+        if run_id is not None:  # what RunTracker.__init__ sets, for a run that exists
+            self.client = open_store(self.tracking.uri)  # its bounded waits and one-line faults, as every run's
+            self.uri, self.figures, self.run_id = self.tracking.uri, False, run_id
+            with faults(self.uri):
+                self.run = self.client.get_run(run_id)
+                self.client.update_run(run_id, status="RUNNING")
         else:
             tags = {
                 **run_tags(settings, "study"),
@@ -87,42 +76,28 @@ class StudyTracking:
                 "study.n_trials": str(defn.n_trials),
             }
             definition = {k: raw[k] for k in DEFINITION_KEYS if k in raw}
-            self.run = RunTracker(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
-            study.set_user_attr(attr, self.run.run_id)
-        self.client, self.parent_id = self.run.client, self.run.run_id
-        from mcq.tracking import experiment_id
-
-        self.experiment = experiment_id(self.client, self.tracking.experiment, self.tracking.uri)
-
-    def __enter__(self) -> StudyTracking:
-        self.run.__enter__()
-        return self
-
-    def __exit__(self, *exc) -> bool:
-        return self.run.__exit__(*exc)
+            super().__init__(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
+            study.set_user_attr(attr, self.run_id)
 
     def _children(self) -> dict[int, list]:
         out: dict[int, list] = {}
         token = None
         while True:
             page = self.client.search_runs(
-                [self.experiment],
-                filter_string=f"tags.`mlflow.parentRunId` = '{self.parent_id}'",
+                [self.experiment_id],
+                filter_string=f"tags.`mlflow.parentRunId` = '{self.run_id}'",
                 max_results=1000,
                 page_token=token,
             )
             for r in page:
                 if r.data.tags.get("optuna.trial", "").isdigit():
                     out.setdefault(int(r.data.tags["optuna.trial"]), []).append(r)
-            token = page.token
-            if not token:
+            if not (token := page.token):
                 return out
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
-        from optuna.trial import TrialState
-
-        with faults(self.tracking.uri, self.parent_id):
+        with faults(self.uri, self.run_id):
             done = {n for n, runs in self._children().items() if any(r.info.status != "RUNNING" for r in runs)}
             states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
             new = [t for t in self.study.get_trials(deepcopy=False, states=states) if t.number not in done]
@@ -136,12 +111,10 @@ class StudyTracking:
             return len(new)
 
     def _log_child(self, trial) -> None:
-        from mlflow.entities import Metric, Param, RunTag
-
         state, attrs = trial.state.name, trial.user_attrs
         tags = {
             **self.child_tags,
-            "mlflow.parentRunId": self.parent_id,
+            "mlflow.parentRunId": self.run_id,
             "optuna.study": self.study.study_name,
             "optuna.trial": str(trial.number),
             "optuna.state": state,
@@ -153,12 +126,12 @@ class StudyTracking:
         if "failed_trial" in trial.system_attrs:
             tags["optuna.retry_of"] = str(trial.system_attrs["failed_trial"])
         run = self.client.create_run(
-            self.experiment,
-            start_time=_ms(trial.datetime_start),
+            self.experiment_id,
+            start_time=int(trial.datetime_start.timestamp() * 1000),
             tags=tags,
             run_name=f"{self.study.study_name}-t{trial.number:04d}",
         )
-        ts = _ms(trial.datetime_complete) or int(time.time() * 1000)
+        ts = int(trial.datetime_complete.timestamp() * 1000)  # a finished trial has both times
         params = [Param(mlflow_name(k), str(v)) for k, v in self.defn.space.from_optuna(trial.params).items()]
         seeds = attrs.get(SEEDS_ATTR) or []
         metrics = [Metric("seeds_done", float(len(seeds)), ts, 0)]
@@ -174,24 +147,21 @@ class StudyTracking:
 
     def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
-        from mlflow.entities import RunTag
-
-        study, parent, counts, best = self.study, self.parent_id, result.counts, result.best
+        study, parent, counts, best = self.study, self.run_id, result.counts, result.best
         metrics = {"n_complete": counts["COMPLETE"], "n_pruned": counts["PRUNED"], "n_failed": counts["FAIL"]}
         metrics |= {"n_trials": counts["COMPLETE"] + counts["PRUNED"], "wall_seconds": wall, "trials_run": ran}
         metrics["trials_per_second"] = ran / wall if wall > 0 else 0.0
-        out, tags = {"study": study.study_name}, []
+        out, tags = {"study": study.study_name}, {}
         if best is not None:
             metrics["best_value"] = best.value
-            tags = [RunTag("best_trial", str(best.number))]
-            tags += [RunTag(mlflow_name(f"best.{k}"), str(v)) for k, v in result.params.items()]
+            tags = {"best_trial": best.number, **{mlflow_name(f"best.{k}"): v for k, v in result.params.items()}}
             out["best"] = {"trial": best.number, "value": best.value, "params": result.params, "seeds": result.seeds}
-        if result.baseline is not None:
+        if result.baseline.value is not None:
             metrics["paper_value"] = result.baseline.value
             out["paper"] = result.baseline._asdict()
         with faults(self.tracking.uri, parent):
-            self.run.log_metrics(metrics)
-            self.client.log_batch(parent, tags=tags)
+            self.log_metrics(metrics)
+            self.set_tags(tags)
             self.client.log_text(parent, table + "\n", "summary.txt")
             self.client.log_text(parent, json.dumps(out, indent=2, default=str), "best.json")
             if not figures:
@@ -200,7 +170,6 @@ class StudyTracking:
 
             matplotlib.use("Agg")
             import matplotlib.pyplot as plt
-            import numpy as np
             import optuna.visualization.matplotlib as ovm
             from matplotlib.ticker import NullFormatter
 
