@@ -71,7 +71,8 @@ def from_omegaconf(exc, plain: dict | None = None, value: Any = None, prefix: st
     if value is None:
         value = _lookup(plain or {}, key, getattr(exc, "value", None))
     if isinstance(exc, (ConfigKeyError, ConfigAttributeError)):
-        return unknown_key(cls, full_key, value)
+        parent = getattr(exc, "parent_node", None)  # a plain mapping (no schema) has only its own keys
+        return unknown_key(cls, full_key, value, present=list(parent.keys()) if hasattr(parent, "keys") else [])
     if isinstance(exc, MissingMandatoryValue):
         return ConfigError(full_key, "missing", "a required key without a default; give it")
     allowed = _field_rule(cls, leaf)
@@ -86,13 +87,14 @@ def _dotted(cls, prefix: str = "") -> list[str]:
     return out
 
 
-def unknown_key(cls, full_key: str, value: Any) -> ConfigError:
-    """An unknown key, answered with the keys of its section (or every dotted key of a small config)."""
+def unknown_key(cls, full_key: str, value: Any, present: list[str] | None = None) -> ConfigError:
+    """An unknown key, answered with the keys of its section (or every dotted key of a small config);
+    ``present``: the keys a section without a schema holds, said instead."""
     leaf = full_key.rpartition(".")[2]
     if getattr(cls, "_flat_keys", False):
         keys = _dotted(cls)
         return ConfigError(full_key, value, f"unknown key; allowed: {', '.join(keys)}{nearest(full_key, keys)}")
-    allowed = _schema_keys(cls)
+    allowed = _schema_keys(cls) or [str(k) for k in present or []]
     parent = full_key.rpartition(".")[0]
     where = f"'{parent}'" if parent else "the top level"
     return ConfigError(

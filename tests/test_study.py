@@ -120,6 +120,10 @@ def test_paper_grid_is_a_full_grid_without_pruning():
         ),
         (["study.storage=not a url"], "study.storage=not a url is not allowed; not a SQLAlchemy URL"),
         (["+study.foo=1"], "study.foo=1 is not allowed; unknown config key; allowed keys in 'study'"),
+        (
+            ["study.space.agent.alpha.foo=1"],  # a mapping without a schema: its own keys are said
+            "allowed keys in 'study.space.agent.alpha': kind, low, high, log",
+        ),
         (["modality=fm0,fm1"], "modality=fm0,fm1 is not allowed; a study command runs one study"),
         (["agent.alpha=2"], "agent.alpha=2 is not allowed; allowed: 0 < alpha <= 1"),
     ],
