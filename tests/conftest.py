@@ -73,6 +73,7 @@ LONGEST_FIRST = (
     "tests/test_study.py::test_the_objective_metric_sets_the_direction",
     "tests/test_fast_engine.py::test_kernel_cache_is_dropped",
     "tests/test_evaluation.py::test_logged_final_evaluation",
+    "tests/test_tracking_process.py::test_a_command_logs_what_a_run_in_process_logs",
     "tests/test_tracking.py::test_run_logs_params_tags_metrics_series_and_artifacts",
     "tests/test_engine_parity.py::test_dense_and_sparse_storage_give_identical_gym_runs",
     "tests/test_study.py::test_a_failing_trial_is_recorded",

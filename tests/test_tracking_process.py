@@ -4,6 +4,7 @@ child never outlives its use. Real processes, real signals, real SQLite stores."
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -28,13 +29,14 @@ def _artifacts(client: MlflowClient, run_id: str, path: str | None = None) -> li
     return sorted(found)
 
 
-def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose):
-    (tmp_path / "cmd").mkdir()
+def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose, mlflow_template):
+    copy_store(mlflow_template, tmp_path / "cmd")  # the command's default store, ready
     args = ["run.max_episodes=40", "run.record_every=10"]
     proc = start(tmp_path / "cmd", *args)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert session_processes(proc.pid) == []  # the child has ended with the command
+    shutil.copyfile(mlflow_template, tmp_path / "here.db")
     here = f"sqlite:///{tmp_path / 'here.db'}"
     _, _, here_id = tracked_run(compose(*args, f"tracking.uri={here}"), show_progress=False, echo=lambda *_: None)
 
