@@ -139,7 +139,6 @@ def test_the_help_says_what_the_command_does_its_groups_and_keys(capsys):
     assert "schema:" not in out and "report:" not in out  # internal groups are not offered
 
 
-@pytest.mark.slow  # four report commands composed: seconds
 def test_the_report_help_and_a_quote_in_a_filter_value(tmp_path, monkeypatch, capsys):
     from mcq.report.__main__ import main as report_main
 

@@ -167,12 +167,8 @@ def test_default_fm0_run_solves_identically(compose):
 
 @pytest.mark.parametrize(
     "seed, table",
-    [
-        (1, "dense"),
-        pytest.param(2, "sparse", marks=pytest.mark.slow),
-        pytest.param(5, "sparse", marks=pytest.mark.slow),
-    ],
-)  # the fast tier compares one solve (and sparse tables in test_short_runs_are_identical)
+    [(1, "dense"), pytest.param(2, "sparse", marks=pytest.mark.slow), (5, "sparse")],
+)
 def test_short_solves_are_identical(compose, seed, table):
     a, b = _both(
         compose, f"run.seed={seed}", f"agent.table={table}", "agent.alpha=0.5", "run.wins_to_solve=2", "eval.starts=25"

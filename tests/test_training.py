@@ -12,7 +12,6 @@ def _settings(compose, *overrides):
     return settings_from_dict(compose("engine=gym", "tracking.enabled=false", *overrides))
 
 
-@pytest.mark.slow  # two gym-engine runs: seconds
 def test_same_seed_gives_identical_episode_arrays(compose):
     a = train(_settings(compose, "run.max_episodes=30", "run.seed=4", "eval.every=0"))  # training's arrays
     b = train(_settings(compose, "run.max_episodes=30", "run.seed=4", "eval.every=0"))
