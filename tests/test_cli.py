@@ -1,4 +1,4 @@
-"""``python -m mcq`` in real subprocesses."""
+"""``python -m mcq`` in real subprocesses, and its ``main`` where the process is not the point."""
 
 import os
 import shutil
@@ -41,10 +41,14 @@ def test_fm3_run_from_the_command_line(tmp_path, mlflow_template):
 
 
 @pytest.mark.slow
-def test_multirun_logs_one_run_per_job(tmp_path, mlflow_template):
+def test_multirun_logs_one_run_per_job(tmp_path, mlflow_template, monkeypatch, capsys):
+    """Through ``main`` in this process (its forked launcher forks real workers from it): the
+    store named relative to the launch folder gets one run per job."""
     shutil.copyfile(mlflow_template, tmp_path / "sweep.db")
-    p = _mcq(tmp_path, "-m", "run.seed=range(0,3)", "run.max_episodes=5", "tracking.uri=sqlite:///sweep.db")
-    assert p.returncode == 0, p.stderr
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    code = main(["-m", "run.seed=range(0,3)", "run.max_episodes=5", "tracking.uri=sqlite:///sweep.db"])
+    assert code == 0, capsys.readouterr().err
     runs = _runs(f"sqlite:///{tmp_path / 'sweep.db'}")
     assert sorted(r.data.params["run.seed"] for r in runs) == ["0", "1", "2"]
     assert all(r.info.status == "FINISHED" for r in runs)
