@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fcntl
+import os
 import shutil
 
 import pytest
@@ -12,7 +13,7 @@ from mcq.config_check import compose_config
 
 
 @pytest.fixture(scope="session")
-def mlflow_template(tmp_path_factory, worker_id):
+def mlflow_template(tmp_path_factory):
     """A whole SQLite MLflow store, created once per test session (creating one costs 2-6 CPU s of
     MLflow's schema migrations): copy it into a test's folder rather than create another.
 
@@ -22,7 +23,7 @@ def mlflow_template(tmp_path_factory, worker_id):
     """
     from mcq.store import open_store
 
-    if worker_id == "master":  # not distributed
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # not distributed
         folder = tmp_path_factory.mktemp("mlflow-template")
     else:
         folder = tmp_path_factory.getbasetemp().parent / "mlflow-template"
