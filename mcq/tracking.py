@@ -218,7 +218,9 @@ class RunTracker:
         tags: dict[str, str],
         parent_run_id: str | None = None,
         figures: bool = True,
+        start_time: int | None = None,
     ):
+        """``start_time`` (ms since the epoch): when the run began, if not now (a forked tracker's)."""
         from mlflow.entities import Param
 
         self.uri = tracking.uri
@@ -232,7 +234,7 @@ class RunTracker:
             exp = experiment_id(self.client, tracking.experiment, tracking.uri)
             try:
                 with deferred():  # a run never exists without its params
-                    self.run = self.client.create_run(exp, run_name=name, tags=tags)
+                    self.run = self.client.create_run(exp, run_name=name, tags=tags, start_time=start_time)
                     self.run_id = self.run.info.run_id
                     # One call: MlflowClient.log_batch splits a list into the store's limits itself.
                     items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]

@@ -41,6 +41,7 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,7 +151,8 @@ class ForkedRunTracker:
         self.experiment_id: str | None = None
         self.status: str | None = None
         self.gone = False
-        self._send("open", (tracking, name, params, {**process_tags(), **tags}))
+        # the run starts now, as it would in this process, not when the child has imported MLflow
+        self._send("open", (tracking, name, params, {**process_tags(), **tags}, int(time.time() * 1000)))
 
     def __enter__(self) -> ForkedRunTracker:
         return self
@@ -253,7 +255,7 @@ def _serve(conn, parent: int) -> None:
         conn.close()
 
 
-def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str, str]) -> None:
+def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str, str], start_time: int) -> None:
     from mcq.signals import deferred
     from mcq.store import KILLED_REASON_TAG, StoreError, killed_reason
     from mcq.tracking import RunTracker, run_outcome
@@ -262,7 +264,7 @@ def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str,
         return exc.uri, exc.problem, exc.remedy, exc.exit_code
 
     try:
-        run = RunTracker(tracking, name, params, tags)
+        run = RunTracker(tracking, name, params, tags, start_time=start_time)
     except StoreError as exc:
         _tell(conn, "failed", fields(exc))
         return

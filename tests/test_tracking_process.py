@@ -47,6 +47,8 @@ def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose):
     assert cmd_params.pop("tracking.uri") == "sqlite:///mlflow.db" and here_params.pop("tracking.uri") == here
     assert cmd_params == here_params
     assert cmd_run.data.tags[PID_TAG] == str(proc.pid)  # the command's process, not its child's
+    # it spans the training, as in process: it starts when the command asks, not once the child has MLflow
+    assert cmd_run.info.end_time - cmd_run.info.start_time > cmd_run.data.metrics["wall_seconds"] * 1000
     skip = {PID_TAG, PID_START_TAG}
     assert {k: v for k, v in cmd_run.data.tags.items() if k not in skip} == {
         k: v for k, v in here_run.data.tags.items() if k not in skip
