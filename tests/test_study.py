@@ -141,9 +141,8 @@ def test_bad_input_is_one_line_exit_2_before_anything_exists(tmp_path, monkeypat
 
 
 @pytest.mark.slow
-def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys):
+def test_a_tracked_study_its_resume_and_a_comparison(tmp_path, capsys, mlflow_uri):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     args = study_args(tmp_path, "study.n_trials=3", "study.evaluate_baseline=true", figures=True)
     assert main(args) == 0
     out = capsys.readouterr().out
@@ -291,7 +290,7 @@ def test_the_wilcoxon_pruner_stops_a_clearly_bad_trial_before_its_last_seed(tmp_
 
 
 @pytest.mark.slow
-def test_the_objective_metric_sets_the_direction_and_a_resume_keeps_it(tmp_path, capsys):
+def test_the_objective_metric_sets_the_direction_and_a_resume_keeps_it(tmp_path, capsys, mlflow_uri):
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     greedy = ["eval.every=4", "eval.starts=2", "eval.consecutive=1", "eval.threshold=0"]
     robust = study_args(tmp_path, "study.n_trials=2", "run.solve_rule=greedy", *greedy, tracking=False)

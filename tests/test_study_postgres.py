@@ -19,7 +19,10 @@ import pytest
 from test_study_support import children, run_command, study_args
 from test_study_workers import check_budget, distinct, start_two_at_once
 
-pytestmark = pytest.mark.xdist_group("postgres")  # one worker builds the module's fixture, once
+pytestmark = [
+    pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
+    pytest.mark.usefixtures("mlflow_uri"),  # tmp_path/mlflow.db: a copy of a whole store
+]
 
 
 def _pg_bin() -> str | None:

@@ -27,7 +27,7 @@ from test_study_support import (
     wait_for,
 )
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("mlflow_uri")]  # tmp_path/mlflow.db: a copy of a whole store
 
 SLOW = ["engine=gym", "run.max_episodes=30", "study.heartbeat_seconds=1", "study.grace_seconds=3"]
 
@@ -53,9 +53,8 @@ def distinct(ts) -> bool:
 
 
 def start_two_at_once(tmp_path, args):
-    from mlflow.tracking import MlflowClient
-
-    MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").search_experiments()  # one store, created first
+    """The same command twice at the same instant, into the test's store (made before: the
+    ``mlflow_uri`` fixture's copy)."""
     procs = [start_command(tmp_path, args, f"cmd{i}.log") for i in range(2)]
     try:
         codes = [p.wait(timeout=240) for p in procs]
