@@ -101,7 +101,9 @@ def _busy_worker(url, command_pid):
 
 def test_a_killed_worker_then_a_resume(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=7", *SLOW)
+    # seeds long enough (80 episodes) that a worker seen in its trial's second seed is still in it
+    # a moment later, when it is killed: one killed between two trials would leave nothing stale
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=7", *SLOW, "run.max_episodes=80")
     proc = start_command(tmp_path, args, "first.log")
     try:
         victim = wait_for(
@@ -110,6 +112,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
             "a worker busy with a trial",
             proc,
         )
+        wait_for(lambda: _training(url, victim), 60, "the worker in its trial's second seed", proc)
         os.kill(victim, signal.SIGKILL)
         assert proc.wait(timeout=120) == 0, (tmp_path / "first.log").read_text()  # the other worker finished it
     finally:
