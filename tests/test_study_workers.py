@@ -223,7 +223,11 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     interrupted = [t for t in after if t.state.name == "FAIL"]
     # ended by the signal ("interrupted"), or, where it landed between two trials, failed as stale
     assert interrupted and all((t.user_attrs.get("error") or "interrupted").startswith("interr") for t in interrupted)
-    assert len([t for t in after if t.state.name == "WAITING"]) >= len(interrupted)  # queued again
+    # each queued again (Optuna's retry_history lists every trial of a chain of re-runs): one that
+    # went stale earlier in the run, a worker's heartbeat late on a loaded machine, was re-run then
+    queued_again = {n for t in after for n in t.system_attrs.get("retry_history", [])}
+    assert all(t.number in queued_again for t in interrupted), [(t.number, t.user_attrs) for t in interrupted]
+    assert any(t.state.name == "WAITING" for t in after)
     parents, kids = children(mlflow_uri)
     assert parents[0].info.status == "KILLED" and len(kids) == len([t for t in after if t.state.is_finished()])
     # Then SIGTERM to the command alone: it passes it on to its workers and ends the same way.
