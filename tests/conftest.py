@@ -23,17 +23,47 @@ def mlflow_template(tmp_path_factory):
     """
     from mcq.store import open_store
 
-    if "PYTEST_XDIST_WORKER" not in os.environ:  # not distributed
-        folder = tmp_path_factory.mktemp("mlflow-template")
-    else:
-        folder = tmp_path_factory.getbasetemp().parent / "mlflow-template"
-        folder.mkdir(exist_ok=True)
+    folder = _shared_folder(tmp_path_factory, "mlflow-template")
     db = folder / "mlflow.db"
     with open(folder / "template.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not db.exists():  # mcq's creation moves a whole store into place, or none
             open_store(f"sqlite:///{db}", echo=lambda _: None)
     return db
+
+
+def _shared_folder(tmp_path_factory, name: str):
+    """A folder every xdist worker of this session sees (its own, when not distributed)."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        return tmp_path_factory.mktemp(name)
+    folder = tmp_path_factory.getbasetemp().parent / name
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernel(tmp_path_factory):
+    """numba's cache of the kernel filled before the first test, by one worker.
+
+    A fresh checkout has none, so every process compiles the kernel on its first run (about
+    20 CPU s): at the suite's start the two workers and the commands their first tests start
+    (study workers too) all compiled it at once. One worker compiles it here under an
+    exclusive ``flock``, dense and sparse tables, the greedy evaluation and the gym engine's
+    compiled parts; the other waits, then loads it from the cache like every later process.
+    """
+    from mcq.settings import settings_from_dict
+    from mcq.training import train
+
+    off = {"tracking": {"enabled": False}}
+    configs = (
+        {**off, "run": {"max_episodes": 2}, "eval": {"every": 1}},
+        {**off, "run": {"max_episodes": 2}, "agent": {"table": "sparse"}},
+        {**off, "run": {"max_episodes": 1}, "engine": "gym"},
+    )
+    with open(_shared_folder(tmp_path_factory, "numba-warm") / "warm.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for config in configs:
+            train(settings_from_dict(config))
 
 
 @pytest.fixture
