@@ -12,7 +12,8 @@ ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
 kept. The end, too, is held against a second signal. Only a process killed outright
 (SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
 ``python -m mcq`` has its one run tracked by a forked child (:mod:`mcq.tracking_process`):
-the same class, in a process that imported MLflow while the command trained.
+the same class, in a process that imported MLflow while the command trained, which also ends
+the run KILLED when the command alone is killed outright.
 """
 
 from __future__ import annotations
