@@ -19,11 +19,15 @@ from pathlib import Path
 
 from mcq.settings import ConfigError
 
-__all__ = ["JOB_CHECK_LIMIT", "compose_config", "check_command_line", "check_jobs", "config_groups"]
+__all__ = ["JOB_CHECK_LIMIT", "CHECKED_JOBS", "compose_config", "check_command_line", "check_jobs", "config_groups"]
 
 JOB_CHECK_LIMIT = 500
 """Combinations a sweep check validates one by one. Above it, the check validates a sample of
 this size that holds every value of every swept key at least once, and says so."""
+
+CHECKED_JOBS: set[tuple[str, ...]] = set()
+"""The jobs (their overrides) :func:`check_jobs` has validated in this process: the sweeper
+leaves them out of Hydra's own batch check (``mcq/hydra_sweeper/cached_sweeper.py``)."""
 
 
 def _initialize(conf_dir: Path):
@@ -236,6 +240,7 @@ def check_jobs(
             raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
         except ConfigError as err:
             raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
+        CHECKED_JOBS.add(tuple(job))
     return len(checked)
 
 

@@ -61,3 +61,26 @@ def test_the_sweeper_is_built_after_hydra_scans_its_plugins_again():
     register_configs()
     Singleton.set_state(Singleton.get_state())  # as joblib's workers do: the plugin scan runs again
     assert CachedSweeper(max_batch_size=None).basic.max_batch_size is None
+
+
+def test_hydra_composes_again_only_the_jobs_mcq_has_not_checked(monkeypatch, tmp_path, capsys):
+    """mcq validates every job before Hydra runs; Hydra's own batch check then gets none of them."""
+    from hydra.plugins.sweeper import Sweeper
+
+    from mcq.cli import main
+    from mcq.config_check import CHECKED_JOBS
+
+    batches = []
+    monkeypatch.setattr(Sweeper, "validate_batch_is_legal", lambda self, batch: batches.append(list(batch)))
+    monkeypatch.chdir(tmp_path)
+    CHECKED_JOBS.clear()
+    args = ["-m", "run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=3", "tracking.enabled=false"]
+    assert main([*args, "hydra/launcher=basic"]) == 0, capsys.readouterr().err
+    assert len(CHECKED_JOBS) == 4 and batches == [[]]
+    # a job mcq has not validated (a sweep above its check's limit is sampled) is Hydra's to check
+    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
+
+    batches.clear()
+    checked = sorted(CHECKED_JOBS)[0]
+    CachedSweeper().basic.validate_batch_is_legal([list(checked), ["run.seed=7"]])
+    assert batches == [[["run.seed=7"]]]
