@@ -11,15 +11,23 @@ the database connections its SQLAlchemy engines hold. SQLAlchemy's rule for a fo
 the child drops the inherited pool without closing the parent's connections
 (``Engine.dispose(close=False)``) and opens its own; :func:`mlflow_client` registers that
 for every engine of MLflow's SQL stores, which keep one engine per database URI.
+
+A process closes its connections when it ends (:func:`close_connections`): a SQLite store
+is in WAL mode (:mod:`mcq.store`), and only the last connection's close folds the ``-wal``
+file back into the database, so that the ``.db`` file alone is the whole store again (a
+copy of it, a backup). mcq's processes end without the interpreter's clean-up: a forked
+child by ``os._exit``, and the connections of any process are left to the garbage
+collector, which its last collection is spared (:func:`mcq.entry.run`).
 """
 
 from __future__ import annotations
 
+import atexit
 import functools
 import os
 import sys
 
-__all__ = ["mlflow_client"]
+__all__ = ["mlflow_client", "close_connections"]
 
 _SQL_STORES = (
     ("mlflow.store.tracking.sqlalchemy_store", "SqlAlchemyStore"),
@@ -39,13 +47,36 @@ def mlflow_client(uri: str):
 
 @functools.cache
 def _register_fork_hook() -> None:
+    atexit.register(close_connections)
     if hasattr(os, "register_at_fork"):
         os.register_at_fork(after_in_child=_drop_inherited_connections)
 
 
-def _drop_inherited_connections() -> None:
-    """In a forked child: new connections for every inherited engine, the parent's left open."""
+def _engines() -> list:
+    engines = []
     for module, name in _SQL_STORES:
         store = getattr(sys.modules.get(module), name, None)
-        for engine in list(getattr(store, "_engine_map", {}).values()):
-            engine.dispose(close=False)
+        engines += list(getattr(store, "_engine_map", {}).values())
+    return engines
+
+
+def _drop_inherited_connections() -> None:
+    """In a forked child: new connections for every inherited engine, the parent's left open.
+
+    A child that multiprocessing started (the forked launcher's workers) closes its own when
+    it ends: multiprocessing runs the finalizers a child registered, not its exit handlers.
+    """
+    for engine in _engines():
+        engine.dispose(close=False)
+    from multiprocessing.util import Finalize
+
+    Finalize(None, close_connections, exitpriority=0)
+
+
+def close_connections() -> None:
+    """Close this process's connections to MLflow's SQL stores (idle ones; the process is ending)."""
+    for engine in _engines():
+        try:
+            engine.dispose()
+        except Exception:  # a store that failed: its connections are gone with the process
+            pass

@@ -16,7 +16,8 @@ its caller:
   first runs at once collide (``duplicate column name``), and an interrupted creation leaves
   a file no later run can open. Here creation holds a lock file beside the database (MLflow's
   own ``ExclusiveFileLock``), builds the schema in a file aside and moves it into place, so a
-  store is either absent or whole.
+  store is either absent or whole. The file is in SQLite's WAL mode, for a sweep's workers
+  that write to it at once (:func:`_write_ahead`).
 - **Orphans.** A run records its host and process (:func:`process_tags`). A process killed
   by SIGKILL cannot end its run; the next command that opens the store marks as KILLED every
   RUNNING run of this host whose process no longer exists, with a tag saying why.
@@ -72,6 +73,8 @@ CONNECT_TIMEOUT_SECONDS = 5
 """Connect timeout of the one-shot database probe (MySQL, SQL Server; PostgreSQL reads PGCONNECT_TIMEOUT)."""
 
 SQLITE_HEADER = b"SQLite format 3\x00"
+WAL_SWITCH_SECONDS = 0.2
+"""How long the switch of an existing SQLite store to WAL mode waits for a process using it."""
 DATABASES = ("postgresql", "mysql", "mssql")
 SCHEMES = "sqlite:///<file>, postgresql://..., mysql://..., mssql://..., http(s)://<server>, file:<folder>"
 DRIVER_PACKAGE = {"psycopg2": "psycopg2-binary", "psycopg": "psycopg[binary]", "pymysql": "pymysql"}
@@ -193,6 +196,7 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
     try:
         if path.exists() and path.stat().st_size > 0:
             _check_sqlite_file(uri, path)
+            _write_ahead(path)
             return
         echo(f"mcq: creating the MLflow store {shown} (its first run; this takes 10-30 s)")
         _create_sqlite(path.resolve())
@@ -233,9 +237,36 @@ def _create_sqlite(path: Path) -> None:
         store = SqlAlchemyStore(aside_uri, artifact_root(f"sqlite:///{path}"))
         store.engine.dispose()
         SqlAlchemyStore._engine_map.pop(aside_uri, None)
+        _write_ahead(aside)  # its last connection closed: no -wal file is left beside it
         os.replace(aside, path)
     finally:
         aside.unlink(missing_ok=True)
+
+
+def _write_ahead(path: Path) -> None:
+    """Put the SQLite file in WAL mode (a property of the file, kept by every later connection).
+
+    A sweep's workers write to one store at once. In SQLite's default rollback-journal mode
+    every commit creates, syncs and deletes a journal (about 1.2 ms here, against 0.26 ms
+    with WAL) and a writer blocks the other's reads; MLflow commits about 15 times a run, so
+    the 128 jobs of ``exp1 seeds=8`` took 14.4 s in rollback mode and 11.8 s in WAL mode
+    (and 21 against 18 CPU s). Commits stay fully synced. WAL needs the processes on one
+    machine (shared memory beside the file), which a SQLite store already does; many machines
+    share a tracking server instead (README, "Many machines").
+
+    An existing store is switched when it is first opened by a process; one that another
+    process holds at that moment stays as it is and works the same, only slower.
+    """
+    import sqlite3
+
+    try:
+        conn = sqlite3.connect(path, timeout=WAL_SWITCH_SECONDS)
+        try:
+            conn.execute("PRAGMA journal_mode=WAL")
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        pass  # busy, or a file MLflow will refuse in its own words next
 
 
 def _probe_database(uri: str, target: str) -> None:

@@ -253,6 +253,9 @@ def _serve(conn, parent: int) -> None:
         for s in signals.HANDLED:
             signal.signal(s, signal.SIG_IGN)
         conn.close()
+        from mcq.mlflow_client import close_connections
+
+        close_connections()  # the process ends by os._exit, without exit handlers
 
 
 def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str, str], start_time: int) -> None:

@@ -6,7 +6,9 @@ scheduler's SIGTERM does, and time the process's end from the moment it was sent
 
 from __future__ import annotations
 
+import shutil
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -268,6 +270,36 @@ def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_
         for p in procs:
             stop(p)
     assert [p.returncode for p in procs] == [0, 0], outs
+    # whole in its one file once no command uses it (in WAL mode, the last connection's close folds the log in)
+    assert not list(tmp_path.glob("mlflow.db-*")), list(tmp_path.iterdir())
     assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
     said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
     assert len(said) == 1, outs  # the one that created it says so; the other waited for it
+    assert _journal_mode(tmp_path / "mlflow.db") == "wal"  # for a sweep's workers writing at once
+    shutil.copyfile(tmp_path / "mlflow.db", tmp_path / "copy.db")
+    assert len(runs(tmp_path / "copy.db")) == 2
+
+
+def _journal_mode(db) -> str:
+    conn = sqlite3.connect(db)
+    try:
+        return conn.execute("PRAGMA journal_mode").fetchone()[0]
+    finally:
+        conn.close()
+
+
+def test_a_store_in_rollback_mode_is_switched_to_wal_when_first_opened(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    conn = sqlite3.connect(db)
+    conn.execute("PRAGMA journal_mode=DELETE")
+    conn.close()
+    assert _journal_mode(db) == "delete"
+    uri = f"sqlite:///{db}"
+    with RunTracker(TrackingSettings(uri=uri), "wal", {}, {}) as tracker:
+        tracker.log_metrics({"m": 1.0})
+    assert _journal_mode(db) == "wal"
+    from mcq.mlflow_client import close_connections
+
+    close_connections()  # what every mcq process does as it ends
+    assert not list(tmp_path.glob("*.db-wal"))
+    assert [s for _, s in runs(db)] == ["FINISHED"]
