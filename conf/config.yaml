@@ -16,8 +16,9 @@ defaults:
   # Hydra's basic sweeper, composing a sweep's jobs from one composition per choice of config
   # groups instead of twice per job (mcq/hydra_sweeper, installed as hydra_plugins.mcq_sweeper)
   - override hydra/sweeper: cached
-  # A sweep's jobs on every core: workers forked from the process that ran the first job, which
-  # inherit MLflow, the kernel and the composition (mcq/hydra_sweeper/forked_launcher.py;
+  # A sweep's jobs on every core: workers forked from the launching process once it has loaded
+  # the kernel and composed, which inherit both; their runs are logged by the command's tracking
+  # server (mcq/hydra_sweeper/forked_launcher.py, mcq/tracking_process.py;
   # hydra/launcher=basic runs them one after the other)
   - override hydra/launcher: forked
 

@@ -75,21 +75,21 @@ def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]
         (root / "fresh").mkdir()
         first = time_command([], root / "fresh")
         tracked = _median([time_command([], root) for _ in range(repeats)])
-        (root / "nofig").mkdir()
-        (root / "fig").mkdir()
-        nofig = time_command([*sweep, "tracking.figures=false"], root / "nofig")
-        fig = time_command(sweep, root / "fig")
+        # the sweeps log into the store the tracked runs used, as a user's next sweep does
+        nofig = time_command([*sweep, "tracking.figures=false"], root)
+        fig = time_command(sweep, root)
+        (root / "nofig_fresh").mkdir()
+        nofig_fresh = time_command([*sweep, "tracking.figures=false"], root / "nofig_fresh")
         basic = [*sweep, "hydra/launcher=basic"]  # Hydra's launcher, one job after the other
-        for name in ("nofig_basic", "fig_basic"):
-            (root / name).mkdir()
-        nofig_basic = time_command([*basic, "tracking.figures=false"], root / "nofig_basic")
-        fig_basic = time_command(basic, root / "fig_basic")
+        nofig_basic = time_command([*basic, "tracking.figures=false"], root)
+        fig_basic = time_command(basic, root)
     echo(f"whole processes of python -m mcq (medians of {repeats} for single runs), against one untracked run:")
     echo(_line("untracked default run", untracked))
     echo(_line("tracked default run, into an existing store", tracked, untracked))
     echo(_line("tracked default run, creating the store", first, untracked))
     echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures off", nofig, untracked))
     echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures on", fig, untracked))
+    echo(_line("  the same, figures off, creating the store", nofig_fresh, untracked))
     echo(_line("  the same, figures off, hydra/launcher=basic", nofig_basic, untracked))
     echo(_line("  the same, figures on, hydra/launcher=basic", fig_basic, untracked))
     echo("  targets: tracked run <= 2.5x, sweep without figures <= 3.5x, with figures <= 8x (wall)")
@@ -99,6 +99,7 @@ def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]
         "fresh": first,
         "sweep_nofig": nofig,
         "sweep_fig": fig,
+        "sweep_nofig_fresh": nofig_fresh,
         "sweep_nofig_basic": nofig_basic,
         "sweep_fig_basic": fig_basic,
     }

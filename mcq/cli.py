@@ -142,6 +142,32 @@ def validate(cfg) -> Settings:
     return settings
 
 
+def warm_up(cfg) -> None:
+    """What a sweep's forked workers would each load again, loaded once before they fork.
+
+    The compiled kernels (a one-episode run of the first job's settings, evaluated: about
+    0.5 s a process), and MLflow with the store when the jobs log in their own processes
+    (a command without a tracking server, :mod:`mcq.tracking_process`).
+    """
+    from mcq import tracking_process
+    from mcq.settings import settings_from_dict
+    from mcq.training import train
+
+    settings = validate(cfg)
+    config = settings.to_dict()
+    run = {**config["run"], "max_episodes": 1, "solve_rule": "none"}
+    train(
+        settings_from_dict(
+            {**config, "run": run, "eval": {**config["eval"], "every": 1}, "tracking": {"enabled": False}}
+        )
+    )
+    if settings.tracking.enabled and not tracking_process.serves():
+        from mcq.store import open_store
+        from mcq.tracking import experiment_id
+
+        experiment_id(open_store(settings.tracking.uri), settings.tracking.experiment, settings.tracking.uri)
+
+
 def _job(settings: Settings) -> dict:
     """One job; returns what :class:`mcq.sweep_summary.SweepSummary` sums up over a multirun."""
     from hydra.core.hydra_config import HydraConfig
@@ -151,10 +177,6 @@ def _job(settings: Settings) -> dict:
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
     ids: dict = {}
-    if multirun:
-        from mcq.tracking_process import discard
-
-        discard()  # a sweep's jobs log in their own processes (mcq.tracking_process)
     _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
     solved = bool(summary.get("solved"))
     return {
@@ -167,6 +189,12 @@ def _job(settings: Settings) -> dict:
     }
 
 
+def _at_end() -> None:
+    from mcq import tracking_process
+
+    tracking_process.end()
+
+
 APP = App(
     prog="mcq",
     config_name="config",
@@ -174,6 +202,7 @@ APP = App(
     job=_job,
     multirun=True,
     overlays=("experiment",),
+    at_end=_at_end,
 )
 
 
@@ -183,9 +212,5 @@ def main(argv: list[str] | None = None) -> int:
         from mcq.gc_pause import hold_for_start_up
 
         hold_for_start_up()
-        tracking_process.start(sys.argv[1:])  # MLflow imported by a child meanwhile
-        try:
-            return run(APP, argv)
-        finally:
-            tracking_process.discard()
+        tracking_process.start(sys.argv[1:])  # MLflow imported by a child meanwhile (ended by APP.at_end)
     return run(APP, argv)

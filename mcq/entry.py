@@ -50,6 +50,8 @@ class App:
     """Registers the command's own schema in Hydra's ConfigStore (the run's is always there)."""
     one_job: str = "this command runs one job"
     """Why ``-m`` and sweep values are refused (a command without :attr:`multirun`)."""
+    at_end: Callable[[], None] | None = None
+    """Run as the command ends, however it ends (its helper processes waited for)."""
 
 
 OPTION_NOTES: dict[str, dict[str, str]] = {}
@@ -98,6 +100,9 @@ def run(app: App, argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (signals.Terminated)
         code = signals.interrupted(exc, app.prog)
     finally:
+        if app.at_end is not None:
+            with signals.deferred():
+                app.at_end()
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and
             # matplotlib's objects (about a second of every run); the process exits next.

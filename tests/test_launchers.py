@@ -82,7 +82,7 @@ def test_a_forked_sweep_logs_what_the_basic_launcher_logs(tmp_path, mlflow_templ
     _, basic = _sweep(tmp_path / "basic", uris["basic"], "basic", monkeypatch, capsys)
     out, forked = _sweep(tmp_path / "forked", uris["forked"], "forked", monkeypatch, capsys)
     assert sorted(forked) == ["0", "1", "2", "3", "4"] and {r.info.status for r in forked.values()} == {"FINISHED"}
-    assert len({r.data.tags["mcq.pid"] for r in forked.values()}) == 3  # the launching process and two workers
+    assert len({r.data.tags["mcq.pid"] for r in forked.values()}) == 2  # two workers (the launching process warms them)
     assert {r.data.tags["mcq.pid"] for r in basic.values()} == {str(os.getpid())}
 
     def untimed(run):

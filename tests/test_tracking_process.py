@@ -96,3 +96,29 @@ def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
     _, err = bad.communicate(timeout=120)
     assert bad.returncode == 2 and "agent.alpha=7 is not allowed" in err
     assert session_processes(bad.pid) == []
+
+
+def test_a_sweep_worker_killed_outright_has_its_run_ended_killed_by_its_tracker(tmp_path, mlflow_template):
+    """A sweep's runs are logged by the command's tracking server: a worker killed outright
+    (SIGKILL, out of memory) has its run ended at once, the others go on, and the command
+    leaves no process behind."""
+    db = copy_store(mlflow_template, tmp_path)
+    proc = start(tmp_path, "-m", *LONG_RUN, "run.seed=0,1")
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING", "RUNNING"], proc=proc)
+        client = MlflowClient(f"sqlite:///{db}")
+        victim_run, other_run = (r for r, _ in runs(db))
+        victim = int(client.get_run(victim_run).data.tags[PID_TAG])
+        assert victim != proc.pid  # a worker's run, logged by a tracker: no MLflow in the worker
+        os.kill(victim, signal.SIGKILL)
+        wait_for(lambda: dict(runs(db))[victim_run] == "KILLED", proc=proc)
+        assert dict(runs(db))[other_run] == "RUNNING"  # the other worker's run goes on
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130, err
+    assert dict(runs(db)) == {victim_run: "KILLED", other_run: "KILLED"}
+    reason = client.get_run(victim_run).data.tags[KILLED_REASON_TAG]
+    assert f"process {victim} " in reason
+    assert session_processes(proc.pid) == []

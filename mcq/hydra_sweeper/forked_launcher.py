@@ -4,12 +4,14 @@ Hydra's joblib launcher starts its workers through loky, which executes a fresh 
 per worker: each pays Python, Hydra, numba's kernel, MLflow and its SQLite store again (about
 5 CPU s), and every job ships its config, Hydra's context and its whole singleton state
 through cloudpickle. For mcq's sub-second jobs that made sweeps slower than running them one
-after the other (the 120-job ``exp2``: 112 s against 55 s). This launcher runs the first job
-of a batch in the launching process, which imports and warms everything once (MLflow and the
-store, the compiled kernel, the composition cache), then forks ``n_jobs`` workers that inherit
-it all and take the remaining jobs one at a time over a pipe (an index and its overrides in,
-Hydra's ``JobReturn`` out). Each job runs exactly as Hydra's basic launcher runs it
-(``load_sweep_config`` then ``run_job``), so callbacks, output folders and results are the same.
+after the other (the 120-job ``exp2``: 112 s against 55 s). This launcher warms the launching
+process once (the compiled kernel, the composition cache, and MLflow with its store where the
+jobs log in their own processes), then forks ``n_jobs`` workers that inherit it all and take
+the jobs one at a time over a pipe (an index and its overrides in, Hydra's ``JobReturn``
+out). The warming is ``warm_up``, a function given the first job's config (``mcq.cli.warm_up``);
+without one, the first job runs in the launching process before the workers fork. Each job
+runs exactly as Hydra's basic launcher runs it (``load_sweep_config`` then ``run_job``), so
+callbacks, output folders and results are the same.
 
 Signals: a worker's job is a RunTracker run like any other, ended KILLED on Ctrl-C or SIGTERM
 (Ctrl-C reaches every worker, being sent to the terminal's process group). When the launching
@@ -59,8 +61,8 @@ def cores() -> int:
 class ForkedLauncher(Launcher):
     """Configured as ``hydra/launcher=forked`` (``n_jobs``: workers, -1 for one per core)."""
 
-    def __init__(self, n_jobs: int = -1) -> None:
-        self.n_jobs = n_jobs
+    def __init__(self, n_jobs: int = -1, warm_up: str | None = None) -> None:
+        self.n_jobs, self.warm_up = n_jobs, warm_up
         self.config: DictConfig | None = None
         self.hydra_context: HydraContext | None = None
         self.task_function: TaskFunction | None = None
@@ -74,15 +76,34 @@ class ForkedLauncher(Launcher):
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         jobs = [(initial_job_idx + i, list(o)) for i, o in enumerate(job_overrides)]
-        workers = min(cores() if self.n_jobs < 1 else self.n_jobs, len(jobs) - 1)
+        n = cores() if self.n_jobs < 1 else self.n_jobs
         if not jobs:
             return []
+        if self.warm_up is not None and min(n, len(jobs)) >= 2 and hasattr(os, "fork"):
+            self._warm(jobs[0][1])
+            results = _Pool(self, min(n, len(jobs))).run(jobs)
+            return [results[idx] for idx, _ in jobs]
+        workers = min(n, len(jobs) - 1)
         results = {jobs[0][0]: self.run_one(*jobs[0])}  # warms this process for the workers it forks
         if workers < 2 or not hasattr(os, "fork"):
             results.update({idx: self.run_one(idx, overrides) for idx, overrides in jobs[1:]})
         else:
             results.update(_Pool(self, workers).run(jobs[1:]))
         return [results[idx] for idx, _ in jobs]
+
+    def _warm(self, overrides: list[str]) -> None:
+        """Compose the first job (filling the composition cache) and hand its task config to ``warm_up``."""
+        from hydra.utils import get_method
+        from omegaconf import read_write
+
+        assert self.hydra_context is not None and self.config is not None and self.warm_up is not None
+        cfg = self.hydra_context.config_loader.load_sweep_config(self.config, list(overrides))
+        with read_write(cfg), open_dict(cfg):
+            del cfg["hydra"]  # what a job's task function gets
+        try:
+            get_method(self.warm_up)(cfg)
+        except Exception:  # the jobs themselves say what fails
+            pass
 
     def run_one(self, idx: int, overrides: list[str]) -> JobReturn:
         """One job, as Hydra's basic launcher runs it."""
@@ -273,6 +294,9 @@ def _picklable(ret: JobReturn) -> JobReturn:
 class ForkedLauncherConf:
     _target_: str = "hydra_plugins.mcq_sweeper.forked_launcher.ForkedLauncher"
     n_jobs: int = -1
+    warm_up: str | None = "mcq.cli.warm_up"
+    """A function given the first job's task config, run here before the workers fork instead of
+    the first job: what it loads, every worker inherits (``mcq.cli.warm_up``)."""
 
 
 ConfigStore.instance().store(group="hydra/launcher", name="forked", node=ForkedLauncherConf, provider="mcq")
