@@ -96,6 +96,7 @@ def trials(url: str, name: str = "tuned-fm0"):
 
 
 def wait_for(predicate, timeout: float, what: str, proc: subprocess.Popen | None = None):
+    """Poll ``predicate`` every 0.2 s (a read of the trials costs ~15 ms of CPU: read them once a poll)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = predicate()

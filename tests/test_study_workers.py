@@ -128,7 +128,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     proc = start_command(tmp_path, [*args, "study.n_trials=10"], "second.log")
     try:
         wait_for(
-            lambda: states(trials(url)).get("COMPLETE", 0) > done and states(trials(url)).get("RUNNING"),
+            lambda: (n := states(trials(url))).get("COMPLETE", 0) > done and n.get("RUNNING"),
             120,
             "a new complete trial and a running one",
             proc,
@@ -210,7 +210,7 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     proc = start_command(tmp_path, args, "first.log")
     try:
         wait_for(
-            lambda: states(trials(url)).get("COMPLETE", 0) >= 2 and states(trials(url)).get("RUNNING"),
+            lambda: (n := states(trials(url))).get("COMPLETE", 0) >= 2 and n.get("RUNNING"),
             120,
             "two complete trials and a running one",
             proc,
@@ -235,7 +235,7 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     proc = start_command(tmp_path, args, "second.log")
     try:
         wait_for(
-            lambda: states(trials(url)).get("COMPLETE", 0) > done and states(trials(url)).get("RUNNING"),
+            lambda: (n := states(trials(url))).get("COMPLETE", 0) > done and n.get("RUNNING"),
             120,
             "a new complete trial and a running one",
             proc,

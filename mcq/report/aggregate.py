@@ -64,6 +64,11 @@ def iqm(values) -> float:
     return float(stats.trim_mean(np.asarray(values, dtype=np.float64), 0.25))
 
 
+def _iqm_along(values: np.ndarray, axis: int = -1) -> np.ndarray:
+    """:func:`iqm` of each row along ``axis`` (the same numbers: ``trim_mean`` reduces each row alone)."""
+    return stats.trim_mean(values, 0.25, axis=axis)
+
+
 @dataclass(frozen=True)
 class Interval:
     point: float
@@ -73,12 +78,17 @@ class Interval:
 
 
 def _bootstrap(strata: Sequence[np.ndarray], statistic, seed: int) -> tuple[float, float]:
-    """Percentile interval; NaN when a stratum has fewer than two runs, the point when all runs tie."""
+    """Percentile interval; NaN when a stratum has fewer than two runs, the point when all runs tie.
+
+    ``statistic(*samples, axis=-1)`` is vectorized: scipy hands it all resamples as rows, where
+    a plain one costs a Python call per resample (seconds of a report). Resampling does not
+    depend on it, and each row's value is the plain statistic's to the bit, so the interval is too.
+    """
     strata = [np.asarray(s, dtype=np.float64) for s in strata]
     if any(s.size < 2 for s in strata):
         return float("nan"), float("nan")
     if np.ptp(np.concatenate(strata)) == 0:
-        value = statistic(*strata)
+        value = float(statistic(*strata))
         return value, value
     res = stats.bootstrap(
         strata,
@@ -86,7 +96,7 @@ def _bootstrap(strata: Sequence[np.ndarray], statistic, seed: int) -> tuple[floa
         n_resamples=_RESAMPLES,
         confidence_level=0.95,
         method="percentile",
-        vectorized=False,
+        vectorized=True,  # the statistic takes every resample at once: ~100x faster, the same numbers
         paired=False,
         rng=np.random.default_rng(seed),
     )
@@ -99,16 +109,17 @@ def iqm_interval(strata: Sequence[np.ndarray], seed: int = 0) -> Interval:
     if not strata:
         return Interval(float("nan"), float("nan"), float("nan"), 0)
 
-    def statistic(*samples):
-        return iqm(np.concatenate(samples))
+    def statistic(*samples, axis=-1):
+        return _iqm_along(np.concatenate(samples, axis=axis), axis=axis)
 
     low, high = _bootstrap(strata, statistic, seed)
-    return Interval(statistic(*strata), low, high, int(sum(s.size for s in strata)))
+    return Interval(iqm(np.concatenate(strata)), low, high, int(sum(s.size for s in strata)))
 
 
-def _p_improvement(x: np.ndarray, y: np.ndarray) -> float:
-    """P(a run of x scores more than a run of y), ties counting half."""
-    return float(stats.mannwhitneyu(x, y, alternative="greater").statistic / (x.size * y.size))
+def _p_improvement(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    """P(a run of x scores more than a run of y), ties counting half (per row along ``axis``)."""
+    u = stats.mannwhitneyu(x, y, alternative="greater", axis=axis).statistic
+    return u / (x.shape[axis] * y.shape[axis])
 
 
 def improvement(x_strata: Sequence[np.ndarray], y_strata: Sequence[np.ndarray], seed: int = 0) -> Interval:
@@ -122,11 +133,12 @@ def improvement(x_strata: Sequence[np.ndarray], y_strata: Sequence[np.ndarray], 
         return Interval(float("nan"), float("nan"), float("nan"), 0)
     k = len(pairs)
 
-    def statistic(*samples):
-        return float(np.mean([_p_improvement(samples[i], samples[k + i]) for i in range(k)]))
+    def statistic(*samples, axis=-1):
+        # the tasks' values side by side on the last axis: a row's mean sums them as a list's would
+        return np.mean(np.stack([_p_improvement(samples[i], samples[k + i], axis=axis) for i in range(k)], -1), -1)
 
     samples = [x for x, _ in pairs] + [y for _, y in pairs]
-    point = statistic(*samples)
+    point = float(statistic(*samples))
     low, high = _bootstrap(samples, statistic, seed)
     return Interval(point, low, high, int(sum(s.size for s in samples)))
 
