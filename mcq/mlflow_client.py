@@ -12,17 +12,15 @@ the child drops the inherited pool without closing the parent's connections
 (``Engine.dispose(close=False)``) and opens its own; :func:`mlflow_client` registers that
 for every engine of MLflow's SQL stores, which keep one engine per database URI.
 
-A process closes its connections when it ends (:func:`close_connections`): a SQLite store
-is in WAL mode (:mod:`mcq.store`), and only the last connection's close folds the ``-wal``
-file back into the database, so that the ``.db`` file alone is the whole store again (a
-copy of it, a backup). mcq's processes end without the interpreter's clean-up: a forked
-child by ``os._exit``, and the connections of any process are left to the garbage
-collector, which its last collection is spared (:func:`mcq.entry.run`).
+A process closes its connections when it ends (:func:`close_connections`, called by
+:func:`mcq.store.release`): a SQLite store is in WAL mode while mcq writes to it, and only
+the last connection's close folds the ``-wal`` file back into the database. mcq's processes
+end without the interpreter's clean-up (a forked child by ``os._exit``; any process leaves
+its connections to a garbage collector whose last collection it spares, :func:`mcq.entry.run`).
 """
 
 from __future__ import annotations
 
-import atexit
 import functools
 import os
 import sys
@@ -47,7 +45,6 @@ def mlflow_client(uri: str):
 
 @functools.cache
 def _register_fork_hook() -> None:
-    atexit.register(close_connections)
     if hasattr(os, "register_at_fork"):
         os.register_at_fork(after_in_child=_drop_inherited_connections)
 
@@ -70,7 +67,9 @@ def _drop_inherited_connections() -> None:
         engine.dispose(close=False)
     from multiprocessing.util import Finalize
 
-    Finalize(None, close_connections, exitpriority=0)
+    from mcq.store import release
+
+    Finalize(None, release, exitpriority=0)
 
 
 def close_connections() -> None:

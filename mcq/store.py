@@ -16,8 +16,8 @@ its caller:
   first runs at once collide (``duplicate column name``), and an interrupted creation leaves
   a file no later run can open. Here creation holds a lock file beside the database (MLflow's
   own ``ExclusiveFileLock``), builds the schema in a file aside and moves it into place, so a
-  store is either absent or whole. The file is in SQLite's WAL mode, for a sweep's workers
-  that write to it at once (:func:`_write_ahead`).
+  store is either absent or whole. While mcq writes to it, the file is in SQLite's WAL mode,
+  for a sweep's workers that write to it at once (:func:`_write_ahead`, :func:`release`).
 - **Orphans.** A run records its host and process (:func:`process_tags`). A process killed
   by SIGKILL cannot end its run; the next command that opens the store marks as KILLED every
   RUNNING run of this host whose process no longer exists, with a tag saying why.
@@ -25,6 +25,7 @@ its caller:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import importlib.util
 import logging
@@ -48,6 +49,7 @@ __all__ = [
     "sqlite_path",
     "artifact_root",
     "mlflow_uri",
+    "release",
     "HOST_TAG",
     "PID_TAG",
     "KILLED_REASON_TAG",
@@ -243,8 +245,26 @@ def _create_sqlite(path: Path) -> None:
         aside.unlink(missing_ok=True)
 
 
+def release() -> None:
+    """Close this process's connections to its stores, and put its SQLite stores back at rest.
+
+    Every mcq process calls it as it ends (an exit handler; forked children explicitly, since
+    they end by ``os._exit``). A store goes back to SQLite's rollback journal unless another
+    process still uses it (then the last one does): at rest the ``.db`` file alone is the whole
+    store, which a copy or a reader in a read-only folder needs (a WAL database is read
+    through a ``-shm`` file beside it, which such a folder cannot hold).
+    """
+    from mcq.mlflow_client import close_connections
+
+    close_connections()
+    for target in sorted(_opened):
+        path = sqlite_path(target)
+        if path is not None and path.exists():
+            _journal(path, "DELETE")
+
+
 def _write_ahead(path: Path) -> None:
-    """Put the SQLite file in WAL mode (a property of the file, kept by every later connection).
+    """Put the SQLite file in WAL mode while mcq writes to it (a property of the file).
 
     A sweep's workers write to one store at once. In SQLite's default rollback-journal mode
     every commit creates, syncs and deletes a journal (about 1.2 ms here, against 0.26 ms
@@ -254,19 +274,26 @@ def _write_ahead(path: Path) -> None:
     machine (shared memory beside the file), which a SQLite store already does; many machines
     share a tracking server instead (README, "Many machines").
 
-    An existing store is switched when it is first opened by a process; one that another
-    process holds at that moment stays as it is and works the same, only slower.
+    A store is switched when a process first opens it, and back when the last one using it
+    ends (:func:`release`); one that another process holds in a transaction at that moment
+    stays as it is and works the same, only slower.
     """
+    if not _opened:
+        atexit.register(release)
+    _journal(path, "WAL")
+
+
+def _journal(path: Path, mode: str) -> None:
     import sqlite3
 
     try:
         conn = sqlite3.connect(path, timeout=WAL_SWITCH_SECONDS)
         try:
-            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute(f"PRAGMA journal_mode={mode}")
         finally:
             conn.close()
     except sqlite3.Error:
-        pass  # busy, or a file MLflow will refuse in its own words next
+        pass  # in use by another process, or a file MLflow will refuse in its own words next
 
 
 def _probe_database(uri: str, target: str) -> None:

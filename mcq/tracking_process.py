@@ -341,9 +341,9 @@ def _serve(conn, parent: int) -> None:
         for s in signals.HANDLED:
             signal.signal(s, signal.SIG_IGN)
         conn.close()
-        from mcq.mlflow_client import close_connections
+        from mcq.store import release
 
-        close_connections()  # the process ends by os._exit, without exit handlers
+        release()  # the process ends by os._exit, without exit handlers
 
 
 def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str, str], start_time: int) -> None:
@@ -428,9 +428,9 @@ def _serve_sweep(listener, parent: int) -> None:
                 try:
                     _serve_runs(conn, first)
                 finally:
-                    from mcq.mlflow_client import close_connections
+                    from mcq.store import release
 
-                    close_connections()
+                    release()
                     os._exit(0)
             trackers.append(pid)
             conn.close()
@@ -445,6 +445,9 @@ def _serve_sweep(listener, parent: int) -> None:
                 os.waitpid(pid, 0)
             except ChildProcessError:
                 pass
+        from mcq.store import release
+
+        release()  # it opened the store for its trackers; it ends by os._exit
 
 
 def _open_store(message) -> None:

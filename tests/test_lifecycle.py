@@ -275,7 +275,7 @@ def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_
     assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
     said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
     assert len(said) == 1, outs  # the one that created it says so; the other waited for it
-    assert _journal_mode(tmp_path / "mlflow.db") == "wal"  # for a sweep's workers writing at once
+    assert _journal_mode(tmp_path / "mlflow.db") == "delete"  # at rest (WAL while commands write)
     shutil.copyfile(tmp_path / "mlflow.db", tmp_path / "copy.db")
     assert len(runs(tmp_path / "copy.db")) == 2
 
@@ -288,7 +288,7 @@ def _journal_mode(db) -> str:
         conn.close()
 
 
-def test_a_store_in_rollback_mode_is_switched_to_wal_when_first_opened(tmp_path, template):
+def test_a_store_is_in_wal_mode_while_it_is_written_and_back_at_rest_after(tmp_path, template):
     db = copy_store(template, tmp_path)
     conn = sqlite3.connect(db)
     conn.execute("PRAGMA journal_mode=DELETE")
@@ -297,9 +297,9 @@ def test_a_store_in_rollback_mode_is_switched_to_wal_when_first_opened(tmp_path,
     uri = f"sqlite:///{db}"
     with RunTracker(TrackingSettings(uri=uri), "wal", {}, {}) as tracker:
         tracker.log_metrics({"m": 1.0})
-    assert _journal_mode(db) == "wal"
-    from mcq.mlflow_client import close_connections
+    assert _journal_mode(db) == "wal"  # a sweep's workers commit into one file at once
+    from mcq.store import release
 
-    close_connections()  # what every mcq process does as it ends
-    assert not list(tmp_path.glob("*.db-wal"))
+    release()  # what every mcq process does as it ends
+    assert not list(tmp_path.glob("*.db-wal")) and _journal_mode(db) == "delete"
     assert [s for _, s in runs(db)] == ["FINISHED"]
