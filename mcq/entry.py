@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CONF_DIR", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "App", "run", "fail"]
+__all__ = ["CONF_DIR", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "App", "JobFailure", "run", "fail"]
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 """The Hydra config folder at the top of the checkout (mcq is installed editable)."""
@@ -83,9 +83,25 @@ def _register_help() -> None:
 
 def fail(prog: str, exc: BaseException, code: int = EXIT_BAD_INPUT) -> int:
     """Print ``exc`` as ``<prog>: error: ...`` on one line; returns ``code``."""
-    text = " ".join(str(exc).split("\n"))
-    print(f"{prog}: error: {text}", file=sys.stderr)
+    print(_line(prog, exc), file=sys.stderr)
     return code
+
+
+def _line(prog: str, exc: BaseException) -> str:
+    text = " ".join(str(exc).split("\n"))
+    return f"{prog}: error: {text}"
+
+
+class JobFailure(SystemExit):
+    """A job's bad input or store fault: the command's exit code and its one line, said once.
+
+    Raised out of the job instead of printed there: a sweep's workers meet the same fault at
+    once (a store that fails), and the launcher hands the first to the command, which says it.
+    """
+
+    def __init__(self, code: int, line: str = ""):
+        super().__init__(code)
+        self.line = line
 
 
 def run(app: App, argv: list[str] | None = None) -> int:
@@ -147,6 +163,8 @@ def _run(app: App, argv: list[str]) -> int:
     try:
         _hydra_main(app, argv, outcome)
     except SystemExit as exc:  # --help, or a job's bad input
+        if isinstance(exc, JobFailure):
+            print(exc.line, file=sys.stderr)
         return int(exc.code or 0)
     result = outcome.get("result")
     return result if isinstance(result, int) and not args.multirun else 0
@@ -163,11 +181,11 @@ def _hydra_main(app: App, argv: list[str], outcome: dict) -> None:
         try:
             checked = app.validate(cfg)
         except ConfigError as exc:
-            sys.exit(fail(app.prog, exc))
+            raise JobFailure(EXIT_BAD_INPUT, _line(app.prog, exc)) from None
         try:
             outcome["result"] = app.job(checked)
         except StoreError as exc:
-            sys.exit(fail(app.prog, exc, exc.exit_code))
+            raise JobFailure(exc.exit_code, _line(app.prog, exc)) from None
         return outcome["result"]
 
     sys.argv = [app.prog, *argv]

@@ -156,7 +156,7 @@ class _Pool:
 
     def run(self, jobs: list) -> dict[int, JobReturn]:
         pending, results = list(jobs), {}
-        exit_code = None
+        stopped = None
         try:
             for _ in range(self.n):
                 self._give(self._fork(), pending)
@@ -170,13 +170,13 @@ class _Pool:
                         proc.join()
                         if job is not None:
                             results[job[0]] = _died(job, proc.exitcode)
-                        if pending and exit_code is None:
+                        if pending and stopped is None:
                             self._give(self._fork(), pending)
                         continue
                     if kind == "interrupted":  # the worker's runs are ended; so is the sweep
                         raise _interrupt(*payload)
                     if kind == "exit":  # bad input or a store that failed: the sweep stops there
-                        exit_code = payload
+                        stopped = payload if stopped is None else stopped  # the first is said
                         pending.clear()
                         self.conns.pop(conn)
                         proc.join()
@@ -187,8 +187,8 @@ class _Pool:
             self._stop(exc)
             exc.killed_runs = [*getattr(exc, "killed_runs", []), *self.killed]
             raise
-        if exit_code is not None:
-            raise SystemExit(exit_code)
+        if stopped is not None:
+            raise stopped  # the SystemExit of the first worker that stopped (mcq.entry.JobFailure: its line)
         return results
 
     def _stop(self, exc: BaseException) -> None:
@@ -248,7 +248,7 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
             try:
                 ret = launcher.run_one(*job)
             except SystemExit as exc:
-                conn.send(("exit", exc.code))
+                conn.send(("exit", exc))
                 return
             finally:
                 for stream in (sys.stdout, sys.stderr):
