@@ -11,9 +11,10 @@ ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
 ``mcq.signal``), FAILED on any other exception (tag ``error``), with what was logged before
 kept. The end, too, is held against a second signal. Only a process killed outright
 (SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
-``python -m mcq`` has its one run tracked by a forked child (:mod:`mcq.tracking_process`):
-the same class, in a process that imported MLflow while the command trained, which also ends
-the run KILLED when the command alone is killed outright.
+``python -m mcq`` has its one run tracked by a forked child, and a sweep's runs by the
+trackers of a forked tracking server (:mod:`mcq.tracking_process`): the same class, in
+processes that imported MLflow while the command composed and trained, which also end a run
+KILLED when the process it came from alone is killed outright.
 """
 
 from __future__ import annotations

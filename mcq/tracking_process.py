@@ -96,7 +96,8 @@ _OWN_PROCESSES = ("hydra/launcher=joblib", "hydra/launcher=slurm", "hydra/launch
 
 
 def start(argv: list[str]) -> None:
-    """Fork the child when ``argv`` is one run that may be tracked and a fork is safe (POSIX, main thread)."""
+    """Fork the child when ``argv`` is one run that may be tracked, the sweep's tracking server
+    when it is a sweep that may be, and a fork is safe (POSIX, main thread)."""
     if _children or not hasattr(os, "fork") or threading.current_thread() is not threading.main_thread():
         return
     words = {a.split("=", 1)[0] for a in argv if a.startswith("-")}

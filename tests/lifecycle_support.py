@@ -26,6 +26,13 @@ def env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
 
 
+def command(cwd: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m mcq args`` run to its end, its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "mcq", *args], cwd=cwd, capture_output=True, text=True, env=env(), timeout=timeout
+    )
+
+
 def start(cwd: Path, *args: str, module: str = "mcq") -> subprocess.Popen:
     """``python -m <module> args`` as the leader of a new process group, as a shell starts a job."""
     return subprocess.Popen(

@@ -6,17 +6,14 @@ import subprocess
 import sys
 
 import pytest
-from lifecycle_support import copy_store
+from lifecycle_support import command, copy_store
 from mlflow.tracking import MlflowClient
 
 from mcq.cli import main
 
 
 def _mcq(tmp_path, *args):
-    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
-    return subprocess.run(
-        [sys.executable, "-m", "mcq", *args], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300
-    )
+    return command(tmp_path, *args)
 
 
 def _runs(uri):

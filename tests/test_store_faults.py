@@ -17,7 +17,7 @@ import time
 
 import pytest
 import server_support
-from lifecycle_support import env, stop, wait_for
+from lifecycle_support import command, env, stop, wait_for
 
 from mcq.store import StoreError, mlflow_uri, open_store
 
@@ -49,15 +49,7 @@ def test_a_file_that_is_not_a_database(tmp_path):
 def test_a_sweep_on_a_broken_store_says_so_once(tmp_path):
     """Both workers meet the fault at once; the command says it in one line, with its exit code."""
     (tmp_path / "notes.db").write_text("my notes\n")
-    p = subprocess.run(
-        [sys.executable, "-m", "mcq", "-m", "run.seed=0,1,2,3", "run.max_episodes=20", "tracking.figures=false"]
-        + ["tracking.uri=sqlite:///notes.db"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        env=env(),
-        timeout=120,
-    )
+    p = command(tmp_path, "-m", "run.seed=0,1,2,3", "run.max_episodes=20", "tracking.uri=sqlite:///notes.db")
     assert p.returncode == 1, p.stderr
     assert p.stderr.count("error:") == 1 and "notes.db is not an SQLite database" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr

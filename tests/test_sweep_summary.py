@@ -1,11 +1,7 @@
 """A multirun's one closing summary, from Hydra's callback, in a real process."""
 
-import os
-import subprocess
-import sys
-
 import pytest
-from lifecycle_support import copy_store
+from lifecycle_support import command, copy_store
 
 from mcq.experiment_notes import runs_link
 from mcq.sweep_summary import summarize
@@ -28,16 +24,8 @@ def test_summary_groups_by_the_keys_that_vary_and_counts_statuses():
 @pytest.mark.slow
 def test_multirun_prints_one_summary_and_the_ui_command_once(tmp_path, mlflow_template):
     copy_store(mlflow_template, tmp_path)  # the default store, ready
-    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
-    p = subprocess.run(
-        [sys.executable, "-m", "mcq", "-m", "run.seed=0,1", "discretizer.bins=10,20", "run.max_episodes=600"]
-        + ["tracking.figures=false"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    sweep = ("run.seed=0,1", "discretizer.bins=10,20", "run.max_episodes=600", "tracking.figures=false")
+    p = command(tmp_path, "-m", *sweep)
     assert p.returncode == 0, p.stderr
     assert p.stdout.count("open the UI with") == 1 and p.stdout.count(runs_link("1")) == 1
     assert "mcq: sweep of 4 jobs in " in p.stdout and "4 FINISHED, 0 FAILED, 0 KILLED" in p.stdout
