@@ -116,9 +116,12 @@ def run(app: App, argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (signals.Terminated)
         code = signals.interrupted(exc, app.prog)
     finally:
-        if app.at_end is not None:
-            with signals.deferred():
+        from mcq.store import release
+
+        with signals.deferred():
+            if app.at_end is not None:
                 app.at_end()
+            release()  # also when the command ends by a signal, which skips the exit handlers
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and
             # matplotlib's objects (about a second of every run); the process exits next.
