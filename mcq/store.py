@@ -95,6 +95,8 @@ def _stderr(message: str) -> None:
 
 
 _opened: set[str] = set()
+_written: set[Path] = set()
+"""The SQLite stores this process has put in WAL mode, which :func:`release` puts back."""
 
 
 def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = True):
@@ -202,6 +204,7 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
             return
         echo(f"mcq: creating the MLflow store {shown} (its first run; this takes 10-30 s)")
         _create_sqlite(path.resolve())
+        _write_ahead(path)
     finally:
         lock.__exit__(None, None, None)
 
@@ -239,7 +242,7 @@ def _create_sqlite(path: Path) -> None:
         store = SqlAlchemyStore(aside_uri, artifact_root(f"sqlite:///{path}"))
         store.engine.dispose()
         SqlAlchemyStore._engine_map.pop(aside_uri, None)
-        _write_ahead(aside)  # its last connection closed: no -wal file is left beside it
+        _journal(aside, "WAL")  # its last connection closed: no -wal file is left beside it
         os.replace(aside, path)
     finally:
         aside.unlink(missing_ok=True)
@@ -257,9 +260,9 @@ def release() -> None:
     from mcq.mlflow_client import close_connections
 
     close_connections()
-    for target in sorted(_opened):
-        path = sqlite_path(target)
-        if path is not None and path.exists():
+    while _written:
+        path = _written.pop()
+        if path.exists():
             _journal(path, "DELETE")
 
 
@@ -278,8 +281,9 @@ def _write_ahead(path: Path) -> None:
     ends (:func:`release`); one that another process holds in a transaction at that moment
     stays as it is and works the same, only slower.
     """
-    if not _opened:
+    if not _written:
         atexit.register(release)
+    _written.add(path.resolve())
     _journal(path, "WAL")
 
 
