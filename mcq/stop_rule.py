@@ -18,10 +18,13 @@ def next_streak(streak, won):
 
 
 def win_streaks(won) -> np.ndarray:
-    """Streak length after each episode (for metrics and tests)."""
-    out = np.zeros(len(won), dtype=np.int64)
-    s = 0
-    for i, w in enumerate(won):
-        s = next_streak(s, bool(w))
-        out[i] = s
-    return out
+    """Streak length after each episode (for metrics and tests): :func:`next_streak` applied
+    episode after episode, computed as the distance to the last loss.
+
+    Calling the compiled rule once per episode from Python cost about 25 ms for a
+    10,000-episode run, three times in each run's record; the tests check both agree.
+    """
+    won = np.asarray(won, dtype=bool)
+    episode = np.arange(1, won.size + 1, dtype=np.int64)
+    last_loss = np.maximum.accumulate(np.where(won, 0, episode))
+    return episode - last_loss

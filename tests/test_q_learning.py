@@ -42,6 +42,14 @@ def test_epsilon_decays_per_episode_to_its_floor():
 def test_stop_rule_counts_consecutive_wins():
     won = np.array([1, 1, 0, 1, 1, 1, 0, 1], dtype=bool)
     assert win_streaks(won).tolist() == [1, 2, 0, 1, 2, 3, 0, 1]
+    rng = np.random.default_rng(0)  # the same as the compiled rule applied episode after episode
+    for wins in [rng.random(n) < p for n in (0, 1, 7, 2000) for p in (0.0, 0.3, 0.9, 1.0)]:
+        streak, expected = 0, []
+        for w in wins:
+            streak = next_streak(streak, bool(w))
+            expected.append(streak)
+        got = win_streaks(wins)
+        assert got.dtype == np.int64 and got.tolist() == expected
     assert next_streak(4, False) == 0 and next_streak(4, True) == 5
     assert episodes_to_solve(won, 3) == 6
     assert episodes_to_solve(won, 4) is None
