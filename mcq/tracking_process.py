@@ -31,9 +31,10 @@ one-line faults, params in the same step as the run, and the same end. Its lifec
   at its next report instead of training for nothing.
 
 A sweep (``-m``) forks a tracking server instead (:func:`start`): a child that imports MLflow
-while the command composes and checks the sweep, then forks one tracker per process that
-connects to it (the launching process for its first job, each of the forked launcher's
-workers), which tracks that process's runs one after the other with the same protocol. The
+while the command composes and checks the sweep, opens the store once, then forks one tracker
+per process that connects to it (each of the forked launcher's workers at its first job, or
+the launching process when it runs jobs itself), which tracks that process's runs one after
+the other with the same protocol. The
 sweep's processes never import MLflow, and its import and the store's opening no longer
 stand between the command's start and its workers (about 1.9 s of a 20-seed sweep's 4.8 s).
 A tracker has no parent-death signal: it ends its run KILLED when its process's connection
