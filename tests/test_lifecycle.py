@@ -158,8 +158,8 @@ def test_a_run_of_a_dead_process_is_marked_killed_and_a_live_one_kept(tmp_path, 
 def test_ctrl_c_mid_training_in_a_multirun_kills_that_job_and_keeps_the_finished_one(tmp_path, template):
     db = copy_store(template, tmp_path)
     proc = start(tmp_path, "-m", *LONG_RUN, "run.max_episodes=5,3000000")
-    try:
-        wait_for(lambda: [s for _, s in runs(db)] == ["FINISHED", "RUNNING"], proc=proc)
+    try:  # the two jobs run side by side, on two workers: either may start first
+        wait_for(lambda: sorted(s for _, s in runs(db)) == ["FINISHED", "RUNNING"], proc=proc)
         time.sleep(1.5)  # well into the kernel's chunks
         seconds, _, err = signal_and_wait(proc, signal.SIGINT)
     finally:
@@ -167,9 +167,9 @@ def test_ctrl_c_mid_training_in_a_multirun_kills_that_job_and_keeps_the_finished
     assert proc.returncode == 130, err
     assert seconds < 2, seconds
     _assert_clean(err)
-    (first, _), (second, _) = runs(db)
-    assert [s for _, s in runs(db)] == ["FINISHED", "KILLED"]
-    assert f"interrupted by SIGINT; run {second} marked KILLED in MLflow" in err
+    assert sorted(s for _, s in runs(db)) == ["FINISHED", "KILLED"]
+    killed = next(r for r, s in runs(db) if s == "KILLED")
+    assert f"interrupted by SIGINT; run {killed} marked KILLED in MLflow" in err
 
 
 @pytest.mark.slow
