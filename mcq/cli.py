@@ -11,6 +11,7 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from mcq import tracking_process
 from mcq.entry import CONF_DIR, EXIT_BAD_INPUT, App, run
 
 if TYPE_CHECKING:
@@ -52,7 +53,6 @@ def tracked_run(
             summary["wall_seconds"] = time.perf_counter() - started
             _report(result, summary, None, settings, echo, ui_hint, varying)
             return result, summary, None
-        from mcq import tracking_process
         from mcq.tracking import run_name, run_tags
 
         with tracking_process.tracker(
@@ -149,7 +149,6 @@ def warm_up(cfg) -> None:
     0.5 s a process), and MLflow with the store when the jobs log in their own processes
     (a command without a tracking server, :mod:`mcq.tracking_process`).
     """
-    from mcq import tracking_process
     from mcq.settings import settings_from_dict
     from mcq.training import train
 
@@ -189,12 +188,6 @@ def _job(settings: Settings) -> dict:
     }
 
 
-def _at_end() -> None:
-    from mcq import tracking_process
-
-    tracking_process.end()
-
-
 APP = App(
     prog="mcq",
     config_name="config",
@@ -202,13 +195,12 @@ APP = App(
     job=_job,
     multirun=True,
     overlays=("experiment",),
-    at_end=_at_end,
+    at_end=tracking_process.end,
 )
 
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the process's own command: no garbage collection while it imports (mcq.gc_pause)
-        from mcq import tracking_process
         from mcq.gc_pause import hold_for_start_up
 
         hold_for_start_up()

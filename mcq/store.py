@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import importlib.util
 import logging
 import os
@@ -242,7 +243,6 @@ def _create_sqlite(path: Path) -> None:
         store = SqlAlchemyStore(aside_uri, artifact_root(f"sqlite:///{path}"))
         store.engine.dispose()
         SqlAlchemyStore._engine_map.pop(aside_uri, None)
-        _journal(aside, "WAL")  # its last connection closed: no -wal file is left beside it
         os.replace(aside, path)
     finally:
         aside.unlink(missing_ok=True)
@@ -281,10 +281,14 @@ def _write_ahead(path: Path) -> None:
     ends (:func:`release`); one that another process holds in a transaction at that moment
     stays as it is and works the same, only slower.
     """
-    if not _written:
-        atexit.register(release)
+    _release_at_exit()
     _written.add(path.resolve())
     _journal(path, "WAL")
+
+
+@functools.cache
+def _release_at_exit() -> None:
+    atexit.register(release)
 
 
 def _journal(path: Path, mode: str) -> None:

@@ -79,16 +79,16 @@ class ForkedLauncher(Launcher):
         n = cores() if self.n_jobs < 1 else self.n_jobs
         if not jobs:
             return []
+        results, rest = {}, jobs
         if self.warm_up is not None and min(n, len(jobs)) >= 2 and hasattr(os, "fork"):
             self._warm(jobs[0][1])
-            results = _Pool(self, min(n, len(jobs))).run(jobs)
-            return [results[idx] for idx, _ in jobs]
-        workers = min(n, len(jobs) - 1)
-        results = {jobs[0][0]: self.run_one(*jobs[0])}  # warms this process for the workers it forks
+        else:  # the first job warms this process for the workers it forks
+            results, rest = {jobs[0][0]: self.run_one(*jobs[0])}, jobs[1:]
+        workers = min(n, len(rest))
         if workers < 2 or not hasattr(os, "fork"):
-            results.update({idx: self.run_one(idx, overrides) for idx, overrides in jobs[1:]})
+            results.update({idx: self.run_one(idx, overrides) for idx, overrides in rest})
         else:
-            results.update(_Pool(self, workers).run(jobs[1:]))
+            results.update(_Pool(self, workers).run(rest))
         return [results[idx] for idx, _ in jobs]
 
     def _warm(self, overrides: list[str]) -> None:
