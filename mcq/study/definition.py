@@ -27,12 +27,32 @@ from omegaconf import MISSING, OmegaConf
 from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
 from mcq.study.search_space import SearchSpace, parse_space
 
-__all__ = ["DEFINITION_KEYS", "STUDY_ATTR", "StudySection", "StudyDefinition", "parse_definition", "baseline_config"]
+__all__ = [
+    "DEFINITION_KEYS",
+    "STUDY_ATTR",
+    "parent_attr",
+    "StudySection",
+    "StudyDefinition",
+    "parse_definition",
+    "baseline_config",
+]
 
 DEFINITION_KEYS = tuple("definition description n_trials seeds objective sampler pruner space baseline".split())
 STUDY_ATTR = "mcq.study"
 """Study user attribute that its creator writes once the grid is queued: what it measures
 (:meth:`StudyDefinition.fingerprint`). Other commands wait for it before they start."""
+
+
+def parent_attr(tracking) -> str:
+    """The study user attribute that holds the parent run's id in ``tracking``'s store and experiment.
+
+    Here, beside :data:`STUDY_ATTR`, and not with the MLflow side (:mod:`mcq.study.tracking`):
+    opening a study reads it, and importing MLflow there (about 2.9 s) held up the workers'
+    start, which the parent run's opening is meant to overlap.
+    """
+    key = hashlib.sha256(f"{tracking.uri}|{tracking.experiment}".encode()).hexdigest()[:12]
+    return f"mlflow_parent_run.{key}"
+
 
 SAMPLERS = {"tpe": "TPE", "random": "Random", "grid": "Grid", "qmc": "QMC", "gp": "GP", "cmaes": "CmaEs"}
 """Short names of ``study.sampler._target_``: ``tpe`` is ``optuna.samplers.TPESampler``."""

@@ -19,7 +19,7 @@ import optuna
 from optuna.trial import TrialState
 
 from mcq.settings import ConfigError, Settings
-from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
+from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
 from mcq.study.storage import open_storage, resolve_url, shown_url
@@ -33,8 +33,6 @@ FINISHED = ("COMPLETE", "PRUNED", "FAIL")
 
 def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, run_cfg: dict, raw: dict):
     """(study, created): created by exactly one command (Optuna guarantees it) or loaded; refuses a changed one."""
-    from mcq.study.tracking import parent_attr  # not at the top: it costs a study without MLflow half a second
-
     fingerprint = defn.fingerprint(run_cfg, raw)
     try:
         study, created = optuna.create_study(study_name=name, storage=storage, direction=defn.objective.direction), True

@@ -11,7 +11,6 @@ the command that created the study (Optuna lets exactly one) creates it, the oth
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import time
@@ -20,13 +19,13 @@ import numpy as np
 from mlflow.entities import Metric, Param, RunTag
 from optuna.trial import TrialState
 
-from mcq.settings import Settings, TrackingSettings
+from mcq.settings import Settings
 from mcq.store import faults, open_store
-from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition
+from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition, parent_attr
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
 from mcq.tracking import RunTracker, run_tags
 
-__all__ = ["mlflow_name", "parent_attr", "StudyTracking"]
+__all__ = ["mlflow_name", "StudyTracking"]
 
 PARENT_WAIT_SECONDS = 60
 """How long a command that did not create the study waits for its creator's parent run."""
@@ -36,12 +35,6 @@ _STATUS = {"COMPLETE": "FINISHED", "PRUNED": "FINISHED", "FAIL": "FAILED"}
 def mlflow_name(label: str) -> str:
     """MLflow names allow only word characters and ``./- :``: ``agent.q_init[1]`` -> ``agent.q_init.1``."""
     return re.sub(r"[^\w./\- :]", "_", label.replace("[", ".").replace("]", ""))
-
-
-def parent_attr(tracking: TrackingSettings) -> str:
-    """The study user attribute that holds the parent run's id in this tracking store."""
-    key = hashlib.sha256(f"{tracking.uri}|{tracking.experiment}".encode()).hexdigest()[:12]
-    return f"mlflow_parent_run.{key}"
 
 
 class StudyTracking(RunTracker):
