@@ -6,9 +6,10 @@ scheduler, ``kill``) end the process on the spot, so nothing could mark its run.
 ``except KeyboardInterrupt`` (ours, Hydra's, Optuna's) treats both alike, and
 :func:`exit_code` still tells them apart (130 and 143, the shell's 128 + signal number).
 
-Two places must not be cut short, and :func:`deferred` holds the signals there: creating a
-run together with its params, and ending it. A signal that arrives meanwhile is delivered
-right after.
+Some places must not be cut short, and :func:`deferred` holds the signals there: creating a
+run together with its params, ending it, and a study worker's Optuna loop outside training
+(:func:`allowed` lets them through in the part that may be cut). A signal that arrives
+meanwhile is delivered right after.
 
 A compiled numba call never returns to the interpreter, so a signal waits for its end, and
 when the compiled code calls back into Python (numba does, to unpickle constants) the
@@ -35,6 +36,7 @@ __all__ = [
     "exit_now",
     "EXIT_CODES",
     "deferred",
+    "allowed",
     "run_interruptibly",
 ]
 
@@ -152,14 +154,23 @@ def exit_now(code: int) -> None:
 
 _depth = 0
 _pending: list[int] = []
+_held: list[dict] = []
+"""The handlers the outermost :func:`deferred` block replaced (one entry while it runs)."""
+
+
+def _deliver_pending() -> None:
+    if _pending:
+        signum = _pending[0]
+        _pending.clear()
+        signal.raise_signal(signum)  # runs the handler in place now, which raises here
 
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
     """Hold SIGINT and SIGTERM for the block; one that arrived is delivered when it ends.
 
-    Nested blocks defer to the outermost. Outside the main thread signals never interrupt
-    Python code, so there is nothing to hold.
+    Nested blocks defer to the outermost; :func:`allowed` lets them through again inside it.
+    Outside the main thread signals never interrupt Python code, so there is nothing to hold.
     """
     global _depth
     if threading.current_thread() is not threading.main_thread():
@@ -177,17 +188,46 @@ def deferred() -> Iterator[None]:
         if previous[s] not in (signal.SIG_IGN, None):
             signal.signal(s, lambda signum, frame: _pending.append(signum))
     _depth = 1
+    _held.append(previous)
     try:
         yield
     finally:
         _depth = 0
+        _held.pop()
         for s, handler in previous.items():
             if handler is not None:
                 signal.signal(s, handler)
-        if _pending:
-            signum = _pending[0]
-            _pending.clear()
-            signal.raise_signal(signum)  # runs the restored handler, which raises here
+        _deliver_pending()
+
+
+@contextlib.contextmanager
+def allowed() -> Iterator[None]:
+    """Inside a :func:`deferred` block, let SIGINT and SIGTERM through for this block, then hold them again.
+
+    For code that holds signals through its bookkeeping and takes them only in its long,
+    harmless part: a study worker holds them through Optuna's loop (asking, telling, heartbeat
+    threads, stale checks: a signal in any of them left a trial RUNNING with a heartbeat thread
+    that kept the process alive, or failed without its re-run) and lets them through while a
+    trial trains. One that arrived while they were held is raised as this block starts. Outside
+    a deferred block (or the main thread) it changes nothing.
+    """
+    global _depth
+    if not _depth or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    depth, holding = _depth, {s: signal.getsignal(s) for s in HANDLED}
+    for s, handler in _held[-1].items():
+        if handler is not None:
+            signal.signal(s, handler)
+    _depth = 0
+    try:
+        _deliver_pending()
+        yield
+    finally:
+        _depth = depth
+        for s, handler in holding.items():
+            if handler is not None:
+                signal.signal(s, handler)
 
 
 def run_interruptibly(work: Callable[[Callable[[], bool]], _T]) -> _T:

@@ -30,7 +30,7 @@ from mlflow.tracking import MlflowClient
 
 from mcq.cli import main as mcq_main
 from mcq.settings import TrackingSettings
-from mcq.signals import Terminated, deferred, run_interruptibly
+from mcq.signals import Terminated, allowed, deferred, run_interruptibly
 from mcq.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
 from mcq.tracking import RunTracker
 
@@ -57,6 +57,28 @@ def test_a_signal_inside_deferred_is_delivered_at_its_end():
             reached.append("after the signal")
     assert reached == ["after the signal"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_allowed_takes_signals_inside_deferred_then_holds_them_again():
+    reached = []
+    with pytest.raises(KeyboardInterrupt):  # one held so far is raised as the allowed block starts
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            reached.append("held")
+            with allowed():
+                reached.append("not reached")
+    assert reached == ["held"]
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            with pytest.raises(KeyboardInterrupt):  # at once, inside the block
+                with allowed():
+                    signal.raise_signal(signal.SIGINT)
+                    reached.append("not reached")
+            signal.raise_signal(signal.SIGINT)  # held again after it: delivered as deferred ends
+            reached.append("held again")
+    assert reached == ["held", "held again"]
+    with allowed():  # outside a deferred block: nothing changes
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_a_signal_that_lands_in_a_finalizer_is_raised_again_in_the_code_that_was_running():

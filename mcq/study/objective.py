@@ -21,6 +21,7 @@ import optuna
 
 from mcq.metrics import result_eval_metrics, summary_metrics
 from mcq.settings import Settings, settings_from_dict
+from mcq.signals import allowed, signal_name, signal_number
 from mcq.study.definition import StudyDefinition, baseline_config
 
 __all__ = ["TrialObjective", "SEEDS_ATTR", "ERROR_ATTR", "Baseline", "latest_baseline", "evaluate_baseline"]
@@ -73,7 +74,8 @@ def evaluate(settings: Settings, defn: StudyDefinition, after_seed=None) -> tupl
     metric, results = defn.objective.metric, []
     for seed in defn.seeds:
         seeded = replace(settings, run=replace(settings.run, seed=seed))
-        result = train(seeded)
+        with allowed():  # a study worker holds signals but here: training is the one part they may cut
+            result = train(seeded)
         summary = summary_metrics(result.rewards, result.lengths, result.won, seeded.run.wins_to_solve)
         if defn.objective.evaluates:
             summary.update(result_eval_metrics(result)[0])
@@ -121,7 +123,7 @@ class TrialObjective:
         except (optuna.TrialPruned, optuna.exceptions.UpdateFinishedTrialError):
             raise  # the latter: the trial went stale while this worker was stopped, nothing to record
         except KeyboardInterrupt as exc:
-            trial.set_user_attr(ERROR_ATTR, f"interrupted ({exc or 'SIGINT'})")
+            trial.set_user_attr(ERROR_ATTR, f"interrupted ({signal_name(signal_number(exc))})")
             raise
         except Exception as exc:
             trial.set_user_attr(ERROR_ATTR, f"{type(exc).__name__}: {exc}"[:2000])

@@ -12,7 +12,13 @@ Optuna cannot do it:
   and re-queued by another, and Optuna's ``tell`` raises: it drops the stale result with one
   warning and goes on;
 - Ctrl-C or SIGTERM fails the running trial ("interrupted") and queues its parameters again,
-  as a stale trial's are, so that a grid loses no point;
+  as a stale trial's are, so that a grid loses no point. The signals are held
+  (:func:`mcq.signals.deferred`) through Optuna's loop and taken only while a trial trains
+  (:func:`mcq.signals.allowed`). One that landed in Optuna's bookkeeping left a trial RUNNING
+  with a heartbeat thread that nothing stopped, so the worker never exited (between the
+  thread's start and its ``with``), or a trial failed with no error and no re-run while its
+  worker, told only of a finished trial, ran on. One that arrives between two trials is taken
+  as the next one starts to train: that trial ends interrupted and is queued again;
 - a study whose trials all fail by their own error would never reach its budget: the worker
   stops after :data:`FAILURES_PER_TRIAL` x ``n_trials`` of them.
 """
@@ -109,26 +115,27 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
             study.stop()
 
     budget = MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED))
-    while counted(study) < defn.n_trials and _own_errors(study) < most_errors and not grid_done(study):
-        try:
-            study.optimize(objective, catch=(Exception,), callbacks=[budget, after_trial])
-            return
-        except (KeyboardInterrupt, Exception) as exc:
-            trial = storage.get_trial(objective.trial_id) if objective.trial_id is not None else None
-            failed = trial is not None and trial.state == TrialState.FAIL
-            error = (trial.user_attrs.get(ERROR_ATTR) or "") if trial is not None else ""
-            if isinstance(exc, KeyboardInterrupt):
-                if failed and error.startswith("interr"):
-                    storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as for a stale one
-                raise
-            if not failed or error:
-                raise
-            echo(
-                f"mcq.study: warning: {job.study_name} trial {trial.number} went stale while this worker was "
-                f"stopped (no heartbeat for study.grace_seconds={job.grace_seconds}); its result is dropped, "
-                "a new trial re-runs its parameters"
-            )
-            objective.trial_id = None
+    with signals.deferred():  # signals are taken only while a trial trains (TrialObjective); see the module doc
+        while counted(study) < defn.n_trials and _own_errors(study) < most_errors and not grid_done(study):
+            try:
+                study.optimize(objective, catch=(Exception,), callbacks=[budget, after_trial])
+                return
+            except (KeyboardInterrupt, Exception) as exc:
+                trial = storage.get_trial(objective.trial_id) if objective.trial_id is not None else None
+                failed = trial is not None and trial.state == TrialState.FAIL
+                error = (trial.user_attrs.get(ERROR_ATTR) or "") if trial is not None else ""
+                if isinstance(exc, KeyboardInterrupt):
+                    if failed and error.startswith("interr"):
+                        storage.get_heartbeat_stale_trial_callback()(study, trial)  # Optuna's re-run, as if stale
+                    raise
+                if not failed or error:
+                    raise
+                echo(
+                    f"mcq.study: warning: {job.study_name} trial {trial.number} went stale while this worker was "
+                    f"stopped (no heartbeat for study.grace_seconds={job.grace_seconds}); its result is dropped, "
+                    "a new trial re-runs its parameters"
+                )
+                objective.trial_id = None
 
 
 def _process_main(job: WorkerJob, index: int) -> None:
