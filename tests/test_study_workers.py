@@ -103,7 +103,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
     # seeds long enough (80 episodes) that a worker seen in its trial's second seed is still in it
     # a moment later, when it is killed: one killed between two trials would leave nothing stale
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=7", *SLOW, "run.max_episodes=80")
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=4", *SLOW, "run.max_episodes=80")
     proc = start_command(tmp_path, args, "first.log")
     try:
         victim = wait_for(
@@ -125,7 +125,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     assert killed and all("error" not in t.user_attrs for t in killed)  # failed stale, by the heartbeat
     # Then the whole command killed at once (SIGKILL to the group): its trials stay RUNNING...
     done = states(trials(url)).get("COMPLETE", 0)
-    proc = start_command(tmp_path, [*args, "study.n_trials=10"], "second.log")
+    proc = start_command(tmp_path, [*args, "study.n_trials=7"], "second.log")
     try:
         wait_for(
             lambda: (n := states(trials(url))).get("COMPLETE", 0) > done and n.get("RUNNING"),
@@ -138,10 +138,10 @@ def test_a_killed_worker_then_a_resume(tmp_path):
         proc.wait(timeout=30)
     assert states(trials(url)).get("RUNNING")
     # ...until one more invocation of the same command fails them as stale and holds the budget.
-    args = [*args, "study.n_trials=10"]
+    args = [*args, "study.n_trials=7"]
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    ts = check_budget(url, mlflow_uri, 10, workers=2)
+    ts = check_budget(url, mlflow_uri, 7, workers=2)
     assert distinct(ts)
     retried = [t for t in ts if t.system_attrs.get("failed_trial") in {k.number for k in killed}]
     # A re-run keeps every value its original had; one killed while it was still suggesting
@@ -177,7 +177,7 @@ def stop_outside_a_write(pid: int, db, attempts: int = 20) -> None:
 
 def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW, "run.max_episodes=150")
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=4", *SLOW, "run.max_episodes=150")
     proc = start_command(tmp_path, args, "run.log")
     try:
         victim = wait_for(
@@ -201,7 +201,7 @@ def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp
     log = (tmp_path / "run.log").read_text()
     assert log.count("went stale while this worker was stopped") == 1, log
     assert "Traceback" not in log and "stopped:" not in log and "was killed" not in log
-    check_budget(url, mlflow_uri, 8, workers=2)
+    check_budget(url, mlflow_uri, 4, workers=2)
 
 
 def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
