@@ -146,8 +146,9 @@ def warm_up(cfg) -> None:
     """What a sweep's forked workers would each load again, loaded once before they fork.
 
     The compiled kernels (a one-episode run of the first job's settings, evaluated: about
-    0.5 s a process), and MLflow with the store when the jobs log in their own processes
-    (a command without a tracking server, :mod:`mcq.tracking_process`).
+    0.5 s a process), matplotlib and the figures when the jobs draw them (about 0.4 s a
+    process), and MLflow with the store when the jobs log in their own processes (a command
+    without a tracking server, :mod:`mcq.tracking_process`).
     """
     from mcq.settings import settings_from_dict
     from mcq.training import train
@@ -160,6 +161,11 @@ def warm_up(cfg) -> None:
             {**config, "run": run, "eval": {**config["eval"], "every": 1}, "tracking": {"enabled": False}}
         )
     )
+    if settings.tracking.enabled and settings.tracking.figures:
+        from mcq.gc_pause import held
+
+        with held():  # as the jobs would import it (mcq.tracking.record)
+            import mcq.figures  # noqa: F401
     if settings.tracking.enabled and not tracking_process.serves():
         from mcq.store import open_store
         from mcq.tracking import experiment_id

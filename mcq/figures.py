@@ -12,15 +12,17 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 from matplotlib import colormaps  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
+from matplotlib.colors import ListedColormap, Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullLocator  # noqa: E402
 
 from mcq.channels import UNITS  # noqa: E402
+from mcq.figure_layout import Layout, reused  # noqa: E402
 from mcq.metrics import episodes_to_solve, robust_solve, window_stats  # noqa: E402
 from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION, REWARD_THRESHOLD  # noqa: E402
-from mcq.projection import project_xv  # noqa: E402
+from mcq.projection import project_xv, xv_channels  # noqa: E402
 from mcq.result import RunResult  # noqa: E402
 
 __all__ = [
@@ -67,19 +69,15 @@ def axis_label(channel: str) -> str:
     return f"{channel} ({UNITS[channel]})"
 
 
-def q_table_figure(result: RunResult) -> Figure:
-    """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot.
+def _q_table_key(result: RunResult) -> tuple[int, bool]:
+    """Rows (snapshots and the final table), and whether the plane has a second axis."""
+    return len(result.snapshots) + 1, xv_channels(result.settings.modality.channels)[1] is not None
 
-    The greedy map marks cells no visited state falls in as "not visited": their values are
-    still the random initial ones, so their argmax is noise, not a choice the agent learned.
-    """
-    s = result.settings
-    low, high = s.channel_bounds()
-    tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
+
+def _q_table_layout(rows: int, second_axis: bool) -> Layout:
     # A fixed layout, in inches: the constrained layout engine doubled the figure's cost, and
     # every run draws it. Margins stay the same whatever the number of rows, so the title
     # never meets the top row's panel titles.
-    rows = len(tables)
     row_h, top_in, bottom_in = 2.9, 0.95, 0.6
     height = row_h * rows + top_in + bottom_in
     fig = Figure(figsize=(15, height))
@@ -99,15 +97,39 @@ def q_table_figure(result: RunResult) -> Figure:
     # of artists, and the inner panels' ones were half of what the figure cost. All panels
     # show the same extent, so the outer ticks hold for every panel in line with them.
     axes = np.empty((rows, 4), dtype=object)
+    values = []
     for row in range(rows):
         for a, col in enumerate((0, 1, 2, 5)):
             ax = axes[row, a] = fig.add_subplot(gs[row, col])
             if row < rows - 1:
                 ax.xaxis.set_major_locator(NullLocator())
-            if a:
-                ax.yaxis.set_major_locator(NullLocator())
-            else:
-                ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
+            ax.yaxis.set_major_locator(MaxNLocator(nbins=4) if a == 0 and second_axis else NullLocator())
+            ax.tick_params(labelsize=8)
+        # the row's three value maps share one scale, set by each run (its colour bar follows)
+        values.append(ScalarMappable(Normalize(0.0, 1.0), "viridis"))
+        cb = fig.colorbar(values[-1], cax=fig.add_subplot(gs[row, 3]), ticks=MaxNLocator(nbins=4))
+        cb.set_label("Q-value", fontsize=8)
+        cb.ax.tick_params(labelsize=7)
+        greedy = ScalarMappable(Normalize(-0.5, 3.5), _GREEDY_CMAP)
+        cb = fig.colorbar(greedy, cax=fig.add_subplot(gs[row, 6]), ticks=[0, 1, 2, 3])
+        cb.ax.set_yticklabels([*ACTIONS, _NOT_VISITED], fontsize=8)
+    for a, title in enumerate([f"Q(s, {name})" for name in ACTIONS] + ["greedy action"]):
+        axes[0, a].set_title(title, fontsize=10, y=1.0)
+    title = fig.suptitle("", fontsize=11, y=1 - 0.2 / height, va="top")
+    return Layout(fig, axes.flat, axes=axes, values=values, title=title)
+
+
+def q_table_figure(result: RunResult, layout: Layout | None = None) -> Figure:
+    """Fig. 2: each action's value and the greedy action over x-v, one row per snapshot.
+
+    The greedy map marks cells no visited state falls in as "not visited": their values are
+    still the random initial ones, so their argmax is noise, not a choice the agent learned.
+    """
+    layout = layout or _q_table_layout(*_q_table_key(result))
+    s = result.settings
+    low, high = s.channel_bounds()
+    axes = layout.parts["axes"]
+    tables = sorted(result.snapshots.items()) + [(result.episodes, result.q_table)]
     method, p = "", None
     for row, (ep, table) in enumerate(tables):
         p = project_xv(table, s.modality.channels, s.discretizer.bins, low, high)
@@ -116,35 +138,23 @@ def q_table_figure(result: RunResult) -> Figure:
         finite = np.isfinite(vals)
         vmin, vmax = (float(np.nanmin(vals)), float(np.nanmax(vals))) if finite.any() else (0.0, 1.0)
         for a in range(3):
-            im = axes[row, a].imshow(
+            axes[row, a].imshow(
                 vals[:, :, a].T, origin="lower", aspect="auto", extent=p.extent, vmin=vmin, vmax=vmax, cmap="viridis"
             )
-        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 3]), ticks=MaxNLocator(nbins=4))
-        cb.set_label("Q-value", fontsize=8)
-        cb.ax.tick_params(labelsize=7)
+        layout.parts["values"][row].set_clim(vmin, vmax)
         greedy = np.argmax(np.nan_to_num(vals, nan=-np.inf), axis=2).astype(float)
         greedy[~(p.visited & finite.all(axis=2))] = 3
-        im = axes[row, 3].imshow(
+        axes[row, 3].imshow(
             greedy.T, origin="lower", aspect="auto", extent=p.extent, cmap=_GREEDY_CMAP, vmin=-0.5, vmax=3.5
         )
-        cb = fig.colorbar(im, cax=fig.add_subplot(gs[row, 6]), ticks=[0, 1, 2, 3])
-        cb.ax.set_yticklabels([*ACTIONS, _NOT_VISITED], fontsize=8)
         ylabel = "(no velocity channel)" if p.axes[1] == "-" else axis_label(p.axes[1])
         axes[row, 0].set_ylabel(f"episode {ep}\n{ylabel}", fontsize=9)
-        if p.axes[1] == "-":
-            axes[row, 0].set_yticks([])
-    for a, title in enumerate([f"Q(s, {name})" for name in ACTIONS] + ["greedy action"]):
-        axes[0, a].set_title(title, fontsize=10, y=1.0)
-        axes[-1, a].set_xlabel(axis_label(p.axes[0]), fontsize=9)
-    for ax in axes.flat:
-        ax.tick_params(labelsize=8)
-    fig.suptitle(
-        f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})",
-        fontsize=11,
-        y=1 - 0.2 / height,
-        va="top",
+    for ax in axes[-1]:
+        ax.set_xlabel(axis_label(p.axes[0]), fontsize=9)
+    layout.parts["title"].set_text(
+        f"Q-table evolution, {s.modality.label}, bins {_bins(s)}, decay {s.agent.epsilon_decay:g} ({method})"
     )
-    return fig
+    return layout.fig
 
 
 def evenly(idx: np.ndarray, k: int) -> np.ndarray:
@@ -154,42 +164,32 @@ def evenly(idx: np.ndarray, k: int) -> np.ndarray:
     return idx[np.unique(np.round(np.linspace(0, idx.size - 1, k)).astype(int))]
 
 
-def trajectory_figure(result: RunResult) -> Figure:
-    """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run.
+def _thirds(result: RunResult) -> list[np.ndarray]:
+    """The recorded episodes' indices in thirds of the run (fewer parts when fewer are recorded)."""
+    k = result.trajectories.episodes.size
+    return [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
 
-    Each third draws at most :data:`MAX_LINES` of its recorded episodes, spread evenly over it
-    and coloured from early (dark) to late (light): a 10,000-episode run records 400.
-    """
-    t = result.trajectories
-    k = t.episodes.size
-    parts = [p for p in np.array_split(np.arange(k), 3) if p.size] or [np.arange(0)]
-    fig = _figure(4.6 * len(parts), 4.3, left=0.75, right=0.15, bottom=0.85, top=0.6, wspace=0.06)
-    axes = fig.subplots(1, len(parts), squeeze=False, sharey=True)
-    cmap = colormaps["viridis"]
-    for j, idx in enumerate(parts):
-        ax = axes[0, j]
-        shown = evenly(idx, MAX_LINES)
-        for n, i in enumerate(shown):
-            x, v, _ = t.episode(i)
-            ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
-        if shown.size:  # the starts and the ends as one artist each
-            first, last = t.offsets[shown], t.offsets[shown + 1] - 1
-            ax.scatter(t.x[first], t.v[first], s=9, color="black", zorder=3, linewidths=0)
-            ax.scatter(t.x[last], t.v[last], s=9, color="tab:red", zorder=3, linewidths=0)
+
+def _trajectory_key(result: RunResult) -> tuple[int]:
+    return (len(_thirds(result)),)
+
+
+def _trajectory_layout(panels: int) -> Layout:
+    fig = _figure(4.6 * panels, 4.3, left=0.75, right=0.15, bottom=0.85, top=0.6, wspace=0.06)
+    axes = fig.subplots(1, panels, squeeze=False, sharey=True)[0]
+    for j, ax in enumerate(axes):
         ax.axvline(GOAL_POSITION, color="tab:red", lw=1, ls="--")
         ax.set_xlim(MIN_POSITION - 0.05, MAX_POSITION + 0.05)
         ax.set_ylim(-MAX_SPEED * 1.07, MAX_SPEED * 1.07)
+        # few ticks: each is five artists, and a label costs a text layout on every draw
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
         ax.set_xlabel(axis_label("x"))
         if j == 0:
             ax.set_ylabel(axis_label("v"))
         else:
             ax.tick_params(labelleft=False)
-        if idx.size:
-            ax.set_title(
-                f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",
-                fontsize=9,
-                y=1.0,
-            )
+    cmap = colormaps["viridis"]
     handles = [
         Line2D([], [], marker="o", ls="", color="black", ms=4, label="start"),
         Line2D([], [], marker="o", ls="", color="tab:red", ms=4, label="end"),
@@ -198,25 +198,58 @@ def trajectory_figure(result: RunResult) -> Figure:
         Line2D([], [], color=cmap(0.85), label="later episode"),
     ]
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), fontsize=8, frameon=False)
+    title = fig.suptitle("", fontsize=11, y=1 - 0.08 / 4.3, va="top")
+    return Layout(fig, axes, title=title)
+
+
+def trajectory_figure(result: RunResult, layout: Layout | None = None) -> Figure:
+    """Fig. 3: x-v phase portraits of the recorded episodes, in thirds of the run.
+
+    Each third draws at most :data:`MAX_LINES` of its recorded episodes, spread evenly over it
+    and coloured from early (dark) to late (light): a 10,000-episode run records 400.
+    """
+    layout = layout or _trajectory_layout(*_trajectory_key(result))
+    t = result.trajectories
+    cmap = colormaps["viridis"]
+    for ax, idx in zip(layout.panels, _thirds(result)):
+        shown = evenly(idx, MAX_LINES)
+        for n, i in enumerate(shown):
+            x, v, _ = t.episode(i)
+            ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
+        if shown.size:  # the starts and the ends as one artist each
+            first, last = t.offsets[shown], t.offsets[shown + 1] - 1
+            ax.scatter(t.x[first], t.v[first], s=9, color="black", zorder=3, linewidths=0)
+            ax.scatter(t.x[last], t.v[last], s=9, color="tab:red", zorder=3, linewidths=0)
+        if idx.size:
+            ax.set_title(
+                f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",
+                fontsize=9,
+                y=1.0,
+            )
     s = result.settings
-    fig.suptitle(
-        f"State trajectories, {s.modality.label}: recorded every {s.run.record_every}th episode and the last",
-        fontsize=11,
-        y=1 - 0.08 / 4.3,
-        va="top",
+    layout.parts["title"].set_text(
+        f"State trajectories, {s.modality.label}: recorded every {s.run.record_every}th episode and the last"
     )
-    return fig
+    return layout.fig
 
 
-def reward_figure(result: RunResult) -> Figure:
+def _reward_layout() -> Layout:
+    fig = _figure(9, 4.8, left=0.8, right=0.15, bottom=0.95, top=0.35)
+    ax = fig.subplots()
+    ax.set_xlabel("episode")
+    ax.set_ylabel("reward (sum over the episode)")
+    return Layout(fig, [ax])
+
+
+def reward_figure(result: RunResult, layout: Layout | None = None) -> Figure:
     """Reward per episode with the min/mean/max of each window, the last (partial) one kept.
 
     The legend sits outside the axes: rewards fill the whole height of the plot.
     """
+    layout = layout or _reward_layout()
+    fig, (ax,) = layout.fig, layout.panels
     s = result.settings
     eps = np.arange(1, result.episodes + 1)
-    fig = _figure(9, 4.8, left=0.8, right=0.15, bottom=0.95, top=0.35)
-    ax = fig.subplots()
     ax.plot(eps, result.rewards, lw=0.5, color="grey", alpha=0.6, label="episode reward")
     w = s.run.stats_every
     steps, lo, mean, hi = window_stats(result.rewards, w, partial=True)
@@ -237,26 +270,41 @@ def reward_figure(result: RunResult) -> Figure:
     if solve is not None:
         ax.axvline(solve, color="tab:green", ls="--", label=f"solved at episode {solve}")
     ax.set_xlim(0, result.episodes)
-    ax.set_xlabel("episode")
-    ax.set_ylabel("reward (sum over the episode)")
     status = f"solved at episode {solve}" if solve is not None else f"not solved in {result.episodes} episodes"
     ax.set_title(f"Reward per episode, {s.modality.label} ({status})", fontsize=11, y=1.0)
     fig.legend(loc="lower center", ncols=4, fontsize=8, frameon=False)
     return fig
 
 
-def epsilon_figure(result: RunResult) -> Figure:
+def _epsilon_layout() -> Layout:
+    fig = _figure(7, 4, left=0.95, right=0.15, bottom=0.55, top=0.35)
+    ax = fig.subplots()
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    # Powers of ten in Unicode superscripts, not mathtext, which parsed every label on every
+    # draw (about half of this figure's cost); no minor ticks, and every third decade or so
+    # labelled across sixteen: each tick is five artists.
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FuncFormatter(_power_of_ten))
+        axis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_locator(LogLocator(numticks=6))
+    ax.set_xlabel("episode (log scale)")
+    ax.set_ylabel("epsilon (probability of a random action), log scale")
+    return Layout(fig, [ax])
+
+
+def epsilon_figure(result: RunResult, layout: Layout | None = None) -> Figure:
     """Epsilon per episode on log axes: a decay of 0.35 takes it below 1e-16 within 36 episodes.
 
     Values under :data:`_EPS_FLOOR` are drawn at the floor, and the episode it is reached is
     marked: an agent explores when a uniform float64 draw, a multiple of 2**-53, falls below
     epsilon, which from there on only a draw of exactly 0 does.
     """
+    layout = layout or _epsilon_layout()
+    (ax,) = layout.panels
     a = result.settings.agent
     e = result.epsilons
     eps = np.arange(1, e.size + 1)
-    fig = _figure(7, 4, left=0.95, right=0.15, bottom=0.55, top=0.35)
-    ax = fig.subplots()
     ax.plot(eps, np.maximum(e, _EPS_FLOOR), color="tab:purple", label="epsilon")
     below = np.flatnonzero(e < _EPS_FLOOR)
     if below.size:
@@ -272,19 +320,10 @@ def epsilon_figure(result: RunResult) -> Figure:
     if a.epsilon_min > 0:
         ax.axhline(a.epsilon_min, color="grey", ls="--", lw=1, label=f"epsilon_min {a.epsilon_min:g}")
         ax.legend(fontsize=8, loc="upper right")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    # Powers of ten in Unicode superscripts, not mathtext, which parsed every label on every
-    # draw (about half of this figure's cost); no minor ticks across sixteen decades.
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(FuncFormatter(_power_of_ten))
-    ax.yaxis.set_minor_locator(NullLocator())
     ax.set_ylim(bottom=_EPS_FLOOR / 3 if below.size else None, top=1.5)
-    ax.set_xlabel("episode (log scale)")
-    ax.set_ylabel("epsilon (probability of a random action), log scale")
     title = f"Epsilon per episode (start {a.epsilon:g}, decay {a.epsilon_decay:g} per episode)"
     ax.set_title(title, fontsize=11, y=1.0)
-    return fig
+    return layout.fig
 
 
 _SUPERSCRIPTS = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
@@ -299,11 +338,20 @@ def _power_of_ten(value: float, _pos=None) -> str:
 _EPS_FLOOR = 2.0**-53
 
 
-def eval_figure(result: RunResult) -> Figure:
-    """Greedy success and mean return over the training episodes, with the streak and robust solves."""
-    s, e = result.settings, result.evaluation
+def _eval_layout() -> Layout:
     fig = _figure(9, 6, left=0.85, right=0.15, bottom=1.05, top=0.35, hspace=0.06)
     top, bottom = fig.subplots(2, 1, sharex=True)
+    top.set_ylim(-0.03, 1.03)
+    bottom.set_ylabel("mean return over the starts")
+    bottom.set_xlabel("training episode")
+    return Layout(fig, [top, bottom])
+
+
+def eval_figure(result: RunResult, layout: Layout | None = None) -> Figure:
+    """Greedy success and mean return over the training episodes, with the streak and robust solves."""
+    layout = layout or _eval_layout()
+    fig, (top, bottom) = layout.fig, layout.panels
+    s, e = result.settings, result.evaluation
     top.plot(e.episodes, e.success, "o-", ms=3, color="tab:blue", label="greedy success")
     top.axhline(s.eval.threshold, color="grey", ls=":", label=f"threshold {s.eval.threshold:g}")
     bottom.plot(e.episodes, e.return_mean, "o-", ms=3, color="tab:blue", label="greedy mean return")
@@ -321,10 +369,7 @@ def eval_figure(result: RunResult) -> Figure:
         for h, label in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(label, h)
     fig.legend(handles.values(), handles.keys(), loc="lower center", ncols=3, fontsize=8, frameon=False)
-    top.set_ylim(-0.03, 1.03)
     top.set_ylabel(f"share of {s.eval.starts} starts reaching the goal")
-    bottom.set_ylabel("mean return over the starts")
-    bottom.set_xlabel("training episode")
     top.set_title(
         f"Greedy evaluation, {s.modality.label}: every {s.eval.every} episodes from {s.eval.starts} fixed starts "
         f"(robust: {s.eval.consecutive} in a row >= {s.eval.threshold:g})",
@@ -334,25 +379,45 @@ def eval_figure(result: RunResult) -> Figure:
     return fig
 
 
+def _no_key(result: RunResult) -> tuple:
+    return ()
+
+
+#: Each figure by file name: its layout's key, the layout, and the figure drawn on one.
+_FIGURES = {
+    "q_table_evolution.png": (_q_table_key, _q_table_layout, q_table_figure),
+    "trajectories.png": (_trajectory_key, _trajectory_layout, trajectory_figure),
+    "reward.png": (_no_key, _reward_layout, reward_figure),
+    "epsilon.png": (_no_key, _epsilon_layout, epsilon_figure),
+    "eval.png": (_no_key, _eval_layout, eval_figure),
+}
+
+
+def _names(result: RunResult) -> list[str]:
+    """The run's figures: the evaluation's only when the run was evaluated."""
+    evaluated = result.evaluation is not None and result.evaluation.episodes.size
+    return [name for name in _FIGURES if evaluated or name != "eval.png"]
+
+
 def run_figures(result: RunResult) -> dict[str, Figure]:
-    """All figures of a run, by file name."""
-    figures = {
-        "q_table_evolution.png": q_table_figure(result),
-        "trajectories.png": trajectory_figure(result),
-        "reward.png": reward_figure(result),
-        "epsilon.png": epsilon_figure(result),
-    }
-    if result.evaluation is not None and result.evaluation.episodes.size:
-        figures["eval.png"] = eval_figure(result)
-    return figures
+    """All figures of a run, by file name, each a Figure of its own."""
+    return {name: _FIGURES[name][2](result) for name in _names(result)}
 
 
 def save_run_figures(result: RunResult, folder) -> None:
-    """Every figure of the run saved as a PNG into ``folder`` (what a run logs under ``figures/``)."""
+    """Every figure of the run saved as a PNG into ``folder`` (what a run logs under ``figures/``).
+
+    Each is drawn on this process's layout of its kind (:mod:`mcq.figure_layout`), so that
+    the runs after a process's first one skip building the axes and their ticks.
+    """
+    from functools import partial
     from pathlib import Path
 
-    for fname, fig in run_figures(result).items():
-        fig.savefig(Path(folder, fname), pil_kwargs=PNG_OPTIONS)
+    for name in _names(result):
+        key, build, draw = _FIGURES[name]
+        k = key(result)
+        with reused((name, k), partial(build, *k)) as layout:
+            draw(result, layout).savefig(Path(folder, name), pil_kwargs=PNG_OPTIONS)
 
 
 def _bins(s) -> str:

@@ -19,7 +19,7 @@ import numpy as np
 
 from mcq.q_table import QTableData
 
-__all__ = ["Projection", "project_xv"]
+__all__ = ["Projection", "project_xv", "xv_channels"]
 
 
 @dataclass
@@ -31,11 +31,18 @@ class Projection:
     method: str  # how it was projected, for the figure title
 
 
+def xv_channels(channels) -> tuple[int, int | None]:
+    """The channels on the plane's two axes: x (or the first), and v, another one, or none."""
+    channels = list(channels)
+    ix = channels.index("x") if "x" in channels else 0
+    iv = channels.index("v") if "v" in channels else (1 if len(channels) > 1 and ix != 1 else None)
+    return ix, iv
+
+
 def project_xv(table: QTableData, channels, bins, low, high) -> Projection:
     channels = list(channels)
     bins = [int(b) for b in bins]
-    ix = channels.index("x") if "x" in channels else 0
-    iv = channels.index("v") if "v" in channels else (1 if len(channels) > 1 and ix != 1 else None)
+    ix, iv = xv_channels(channels)
     nx = bins[ix]
     nv = bins[iv] if iv is not None else 1
     ext = (
