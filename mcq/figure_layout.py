@@ -86,8 +86,9 @@ _LAYOUTS: dict[Hashable, Layout] = {}
 def reused(key: Hashable, build: Callable[[], Layout]) -> Iterator[Layout]:
     """The layout of ``key`` in this process (built on first use), reset when the block leaves.
 
-    A block that raises leaves its layout half drawn, so the layout is dropped and the next
-    use builds a new one.
+    A layout in use is out of the cache, so a second block asking for the same key at the same
+    time (another thread) builds its own. A block that raises leaves its layout half drawn, so
+    the layout is dropped and the next use builds a new one.
     """
     layout = _LAYOUTS.pop(key, None) or build()
     yield layout
