@@ -81,7 +81,8 @@ def tracked_run(
 class _Progress:
     """Episode progress bar, created on the first report so that set-up time is not counted.
 
-    tqdm's ``delay`` keeps it hidden on runs shorter than a second.
+    tqdm's ``delay`` keeps it hidden on runs shorter than a second, and ``disable=None`` when
+    stderr is no terminal (a log file or a pipe would get every redraw as text).
     """
 
     def __init__(self, total: int, show: bool):
@@ -95,7 +96,9 @@ class _Progress:
         if self.bar is None:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True)
+            self.bar = tqdm(
+                total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True, disable=None
+            )
         self.bar.update(episode - self.done)
         self.done = episode
 
@@ -181,8 +184,13 @@ def _job(settings: Settings) -> dict:
     from mcq.sweep_summary import swept_overrides
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    # Jobs side by side (every launcher but basic) would draw their bars over each other on one
+    # terminal line; their one-line summaries and the sweep's closing summary say what finished.
+    bar = not multirun or HydraConfig.get().runtime.choices.get("hydra/launcher") == "basic"
     ids: dict = {}
-    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
+    _, summary, run_id = tracked_run(
+        settings, show_progress=bar, ui_hint=not multirun, varying=swept_overrides(), ids=ids
+    )
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",

@@ -141,3 +141,48 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path, mlflow_template):
     assert run.data.params["modality.name"] == "fm3"
     assert f"run {run.info.run_id} marked KILLED" in err and "Traceback" not in err
     assert seconds < 2, seconds
+
+
+def _in_a_terminal(tmp_path, *args) -> str:
+    """What the command writes to stderr when stderr is a terminal (a real pseudo-terminal)."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    main_fd, terminal = pty.openpty()
+    fcntl.ioctl(terminal, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal has a size
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mcq", *args],
+        cwd=tmp_path,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=terminal,
+    )
+    os.close(terminal)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(main_fd, 65536)
+        except OSError:  # EIO: the command has closed the terminal
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(main_fd)
+    assert p.wait(timeout=120) == 0, shown.decode(errors="replace")
+    return shown.decode(errors="replace")
+
+
+@pytest.mark.slow
+def test_a_long_run_shows_its_bar_in_a_terminal_and_side_by_side_jobs_do_not(tmp_path):
+    long_run = [
+        "tracking.enabled=false",
+        "modality=fm3",
+        "run.max_episodes=80000",
+        "run.solve_rule=none",
+        "eval.every=0",
+    ]
+    assert "ep/s" in _in_a_terminal(tmp_path, *long_run)
+    # two such jobs on two workers: their bars would overwrite each other on one line
+    assert "ep/s" not in _in_a_terminal(tmp_path, "-m", "run.seed=0,1", *long_run)

@@ -125,7 +125,7 @@ def _mcq(cwd, *args, prefix=(), timeout=120):
 
 def _assert_one_line(p, code: int, fragment: str, prog: str = "mcq") -> None:
     assert p.returncode == code, (p.stdout, p.stderr)
-    lines = [line for line in p.stderr.splitlines() if line.strip() and "ep/s" not in line]  # not the progress bar
+    lines = [line for line in p.stderr.splitlines() if line.strip()]  # no progress bar: stderr is no terminal
     assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: tracking.uri="), p.stderr
     assert fragment in lines[0], lines[0]
 
@@ -198,7 +198,7 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
             stop(run)
         server.stop()
     assert run.returncode == 1, (out, err)
-    lines = [line for line in err.splitlines() if line.strip() and "ep/s" not in line]
+    lines = [line for line in err.splitlines() if line.strip()]  # no progress bar: stderr is no terminal
     assert len(lines) == 1 and lines[0].startswith(f"mcq: error: tracking.uri={uri}: the tracking server"), err
     [(run_id, status)] = runs(backend)
     assert status == "RUNNING" and run_id in lines[0]  # the server went away before it could be ended
