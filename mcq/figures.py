@@ -216,10 +216,11 @@ def trajectory_figure(result: RunResult, layout: Layout | None = None) -> Figure
         for n, i in enumerate(shown):
             x, v, _ = t.episode(i)
             ax.plot(x, v, lw=0.8, color=cmap(0.85 * n / max(1, shown.size - 1)))
-        if shown.size:  # the starts and the ends as one artist each
+        if shown.size:  # the starts and the ends as one artist each, markers of a line: a scatter's
+            # collection computes its marker's Bezier extents on every draw (about 3 ms each)
             first, last = t.offsets[shown], t.offsets[shown + 1] - 1
-            ax.scatter(t.x[first], t.v[first], s=9, color="black", zorder=3, linewidths=0)
-            ax.scatter(t.x[last], t.v[last], s=9, color="tab:red", zorder=3, linewidths=0)
+            ax.plot(t.x[first], t.v[first], "o", ms=3, mew=0, color="black", zorder=3)
+            ax.plot(t.x[last], t.v[last], "o", ms=3, mew=0, color="tab:red", zorder=3)
         if idx.size:
             ax.set_title(
                 f"episodes {t.episodes[idx[0]]}-{t.episodes[idx[-1]]}: {shown.size} of {idx.size} recorded drawn",

@@ -66,7 +66,7 @@ def test_trajectory_panels_draw_at_most_twelve_episodes_and_say_so(runs):
     r = runs["fm0"]  # 47 recorded episodes: 16 per third
     fig = trajectory_figure(r)
     for ax in fig.axes:
-        paths = [line for line in ax.lines if len(line.get_xdata()) > 2]
+        paths = [line for line in ax.lines if line.get_linestyle() != "None" and len(line.get_xdata()) > 2]
         assert len(paths) == MAX_LINES
         assert f"{MAX_LINES} of " in ax.get_title()
     plt.close(fig)
