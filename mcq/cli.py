@@ -81,7 +81,8 @@ def tracked_run(
 class _Progress:
     """Episode progress bar, created on the first report so that set-up time is not counted.
 
-    tqdm's ``delay`` keeps it hidden on runs shorter than a second.
+    tqdm's ``delay`` keeps it hidden on runs shorter than a second, and ``disable=None`` when
+    stderr is no terminal (a log file or a pipe would get every redraw as text).
     """
 
     def __init__(self, total: int, show: bool):
@@ -95,7 +96,9 @@ class _Progress:
         if self.bar is None:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True)
+            self.bar = tqdm(
+                total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True, disable=None
+            )
         self.bar.update(episode - self.done)
         self.done = episode
 
@@ -146,8 +149,9 @@ def warm_up(cfg) -> None:
     """What a sweep's forked workers would each load again, loaded once before they fork.
 
     The compiled kernels (a one-episode run of the first job's settings, evaluated: about
-    0.5 s a process), and MLflow with the store when the jobs log in their own processes
-    (a command without a tracking server, :mod:`mcq.tracking_process`).
+    0.5 s a process), matplotlib and the figures when the jobs draw them (about 0.4 s a
+    process), and MLflow with the store when the jobs log in their own processes (a command
+    without a tracking server, :mod:`mcq.tracking_process`).
     """
     from mcq.settings import settings_from_dict
     from mcq.training import train
@@ -160,6 +164,11 @@ def warm_up(cfg) -> None:
             {**config, "run": run, "eval": {**config["eval"], "every": 1}, "tracking": {"enabled": False}}
         )
     )
+    if settings.tracking.enabled and settings.tracking.figures:
+        from mcq.gc_pause import held
+
+        with held():  # as the jobs would import it (mcq.tracking.record)
+            import mcq.figures  # noqa: F401
     if settings.tracking.enabled and not tracking_process.serves():
         from mcq.store import open_store
         from mcq.tracking import experiment_id
@@ -175,8 +184,13 @@ def _job(settings: Settings) -> dict:
     from mcq.sweep_summary import swept_overrides
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    # Jobs side by side (every launcher but basic) would draw their bars over each other on one
+    # terminal line; their one-line summaries and the sweep's closing summary say what finished.
+    bar = not multirun or HydraConfig.get().runtime.choices.get("hydra/launcher") == "basic"
     ids: dict = {}
-    _, summary, run_id = tracked_run(settings, ui_hint=not multirun, varying=swept_overrides(), ids=ids)
+    _, summary, run_id = tracked_run(
+        settings, show_progress=bar, ui_hint=not multirun, varying=swept_overrides(), ids=ids
+    )
     solved = bool(summary.get("solved"))
     return {
         "status": "FINISHED",
