@@ -12,6 +12,8 @@ psycopg 3). A storage that cannot be reached or written is one line within secon
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import time
 import warnings
 from pathlib import Path
@@ -71,15 +73,28 @@ def shown_url(url: str) -> str:
 
 
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
-    """Optuna's re-run of a stale trial, skipping one that another process has queued again already:
-    SQLite ignores Optuna's ``SELECT ... FOR UPDATE``, so two processes checking at one moment may
-    both fail the same trial and both queue it (serialising every SQLite transaction instead would
-    let one stopped worker holding the lock stall the whole study)."""
+    """Optuna's re-run of a stale trial, skipping one that another process has queued again already.
+
+    SQLite ignores Optuna's ``SELECT ... FOR UPDATE``, so two processes checking at one moment
+    both fail the same trial and both call this (a resume's two workers, each checking for stale
+    trials as it starts its first). The look and the queueing are therefore one step across
+    processes: an exclusive ``flock`` on ``lock``, a file beside the database (SQLite's processes
+    share a machine). Without it both looked before either queued, and the point ran twice.
+    Only this step is serialised: every SQLite transaction would let one stopped worker holding
+    the lock stall the whole study.
+    """
+
+    def __init__(self, lock: Path | None = None):
+        super().__init__()
+        self.lock = lock
 
     def __call__(self, study, trial) -> None:
-        queued = study.get_trials(deepcopy=False)
-        if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
-            super().__call__(study, trial)
+        with contextlib.ExitStack() as held:
+            if self.lock is not None:
+                fcntl.flock(held.enter_context(open(self.lock, "a")), fcntl.LOCK_EX)  # released as it closes
+            queued = study.get_trials(deepcopy=False)
+            if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
+                super().__call__(study, trial)
 
 
 def experimental_once() -> None:
@@ -121,7 +136,7 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
                 engine_kwargs={"connect_args": connect_args},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
-                heartbeat_stale_trial_callback=_RetryOnce(),
+                heartbeat_stale_trial_callback=_RetryOnce(path and path.with_name(f"{path.name}.retry.lock")),
             )
             break
         except sqlalchemy.exc.SQLAlchemyError as exc:
