@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 from mlflow.entities import Metric, Param, RunTag
+from mlflow.exceptions import MlflowException
 from optuna.trial import TrialState
 
 from mcq.settings import Settings
@@ -135,8 +136,14 @@ class StudyTracking(RunTracker):
         if trial.value is not None:
             metrics.append(Metric("objective", float(trial.value), ts, 0))
         engine = [RunTag("engine", seeds[0]["engine"])] if seeds else []
-        self.client.log_batch(run.info.run_id, metrics=metrics, params=params, tags=engine)
-        self.client.set_terminated(run.info.run_id, status=_STATUS[state], end_time=ts)
+        try:
+            self.client.log_batch(run.info.run_id, metrics=metrics, params=params, tags=engine)
+            self.client.set_terminated(run.info.run_id, status=_STATUS[state], end_time=ts)
+        except MlflowException:
+            # Another command ending now wrote this trial's child too and kept its own, finished
+            # one (sync's rule), deleting this one while it was being written: the trial has its child.
+            if self.client.get_run(run.info.run_id).info.lifecycle_stage != "deleted":
+                raise
 
     def finish(self, table: str, result, wall: float, ran: int, figures: bool) -> None:
         """The parent's final numbers, best parameters, table and Optuna's own figures."""
