@@ -38,7 +38,7 @@ class Layout:
     def __init__(self, fig: Figure, panels: Sequence[Axes], **parts: Any):
         self.fig, self.panels, self.parts = fig, list(panels), parts
         self._fig_children = set(self._figure_artists())
-        self._children = {id(ax): set(ax.get_children()) for ax in self.panels}
+        self._children = {ax: set(ax.get_children()) for ax in self.panels}
         texts = [t for ax in self.panels for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
         self._texts = [(t, t.get_text()) for t in [*texts, *fig.texts]]
         self._views = [
@@ -55,7 +55,7 @@ class Layout:
             if artist not in self._fig_children:
                 artist.remove()
         for ax in self.panels:
-            built = self._children[id(ax)]
+            built = self._children[ax]
             for artist in [
                 *ax.lines,
                 *ax.collections,

@@ -158,6 +158,13 @@ _held: list[dict] = []
 """The handlers the outermost :func:`deferred` block replaced (one entry while it runs)."""
 
 
+def _install(handlers: dict) -> None:
+    """Put back handlers read by ``signal.getsignal`` (None: one not installed from Python)."""
+    for s, handler in handlers.items():
+        if handler is not None:
+            signal.signal(s, handler)
+
+
 def _deliver_pending() -> None:
     if _pending:
         signum = _pending[0]
@@ -194,9 +201,7 @@ def deferred() -> Iterator[None]:
     finally:
         _depth = 0
         _held.pop()
-        for s, handler in previous.items():
-            if handler is not None:
-                signal.signal(s, handler)
+        _install(previous)
         _deliver_pending()
 
 
@@ -216,18 +221,14 @@ def allowed() -> Iterator[None]:
         yield
         return
     depth, holding = _depth, {s: signal.getsignal(s) for s in HANDLED}
-    for s, handler in _held[-1].items():
-        if handler is not None:
-            signal.signal(s, handler)
+    _install(_held[-1])
     _depth = 0
     try:
         _deliver_pending()
         yield
     finally:
         _depth = depth
-        for s, handler in holding.items():
-            if handler is not None:
-                signal.signal(s, handler)
+        _install(holding)
 
 
 def run_interruptibly(work: Callable[[Callable[[], bool]], _T]) -> _T:
