@@ -112,7 +112,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
             "a worker busy with a trial",
             proc,
         )
-        wait_for(lambda: _training(url, victim), 60, "the worker in its trial's second seed", proc)
+        stop_mid_trial(url, victim, tmp_path / "optuna.db", proc)
         os.kill(victim, signal.SIGKILL)
         assert proc.wait(timeout=120) == 0, (tmp_path / "first.log").read_text()  # the other worker finished it
     finally:
@@ -175,6 +175,25 @@ def stop_outside_a_write(pid: int, db, attempts: int = 20) -> None:
     raise AssertionError(f"process {pid} held the write lock of {db} at each of {attempts} stops")
 
 
+def stop_mid_trial(url, pid: int, db, proc, attempts: int = 10) -> None:
+    """SIGSTOP ``pid`` in its trial's second seed, holding no write lock, with the trial RUNNING.
+
+    Seen in its second seed, a worker may still finish that trial before the stop lands (the
+    stop waits for the write lock to be free): stopped between two trials, it leaves nothing
+    stale, and the fault under test never happens (CI saw that once). So the trial is read
+    again while the worker is stopped, and the worker is let go and stopped again until it is
+    caught mid-trial.
+    """
+    for _ in range(attempts):
+        wait_for(lambda: _training(url, pid), 60, "the worker in its trial's second seed", proc)
+        time.sleep(0.4)  # past the writes that follow a seed, into the next seed's training
+        stop_outside_a_write(pid, db)
+        if _training(url, pid):  # it cannot move on while stopped
+            return
+        os.kill(pid, signal.SIGCONT)
+    raise AssertionError(f"process {pid} was between two trials at each of {attempts} stops")
+
+
 def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
     args = study_args(tmp_path, "study.workers=2", "study.n_trials=4", *SLOW, "run.max_episodes=150")
@@ -186,11 +205,7 @@ def test_a_worker_stopped_past_the_grace_period_drops_its_result_and_goes_on(tmp
             "a worker busy with a trial",
             proc,
         )
-        # stop it mid-training (after its first seed), not while it writes: on SQLite a process
-        # stopped inside a write holds the one write lock, and the study waits for it
-        wait_for(lambda: _training(url, victim), 60, "the worker in its trial's second seed", proc)
-        time.sleep(0.4)  # past the writes that follow a seed, into the next seed's training
-        stop_outside_a_write(victim, tmp_path / "optuna.db")
+        stop_mid_trial(url, victim, tmp_path / "optuna.db", proc)
         wait_for(lambda: any(t.state.name == "FAIL" for t in trials(url)), 60, "the other worker failing it as stale")
         time.sleep(1)
         os.kill(victim, signal.SIGCONT)
