@@ -35,8 +35,13 @@ __all__ = [
     "read_evaluation",
 ]
 
-#: Dense tables up to this many states are stored whole (unvisited rows included).
-FULL_LIMIT = 1_000_000
+#: Dense tables up to this many states (1.5 MB a table) are stored whole, unvisited rows
+#: included: the x-v figure of a two-channel table shows the initial values around the
+#: visited region, and FM0 at up to 256 bins fits. A larger table's unvisited rows are its
+#: hashed initial values, which :class:`mcq.greedy_rollout.GreedyPolicy` recomputes, so only
+#: its visited rows are stored: stored whole, an FM3 run at 10 bins wrote 96 MB (the 10^6-row
+#: table at each snapshot, of which about 1,100 rows were learned) and the 20-seed exp3 3.4 GB.
+FULL_LIMIT = 65_536
 
 
 def write_episodes(result: RunResult, path: Path) -> None:
