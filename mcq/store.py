@@ -203,7 +203,7 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
             _check_sqlite_file(uri, path)
             _write_ahead(path)
             return
-        echo(f"mcq: creating the MLflow store {shown} (its first run; this takes 10-30 s)")
+        echo(f"mcq: creating the MLflow store {shown} (its first run; this takes a few seconds)")
         _create_sqlite(path.resolve())
         _write_ahead(path)
     finally:
@@ -232,20 +232,44 @@ def _create_sqlite(path: Path) -> None:
     """Build the schema in a file aside, then move it into place: a store is absent or whole.
 
     Called under the store's lock; files left aside by a creation that was killed are removed.
+    MLflow builds the schema in about a hundred migrations, each committed with SQLite's
+    fsyncs: 7-12 s of a first run on this machine's disk, for about 1 CPU s. A file aside is
+    worth nothing until it is whole, so its connections run without syncs or an on-disk
+    journal (SQLAlchemy's ``connect`` event sets the pragmas, on that file's connections
+    only), and one fsync before the move makes the whole file durable: about 1 s in all.
     """
+    import sqlalchemy
     from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 
     for stale in path.parent.glob(f".{path.name}.creating-*"):
         stale.unlink(missing_ok=True)
     aside = path.parent / f".{path.name}.creating-{os.getpid()}"
     aside_uri = f"sqlite:///{aside}"
+
+    def unsynced(dbapi_conn, _record) -> None:
+        if dbapi_conn.execute("PRAGMA database_list").fetchone()[2] == str(aside):
+            dbapi_conn.execute("PRAGMA synchronous=OFF")
+            dbapi_conn.execute("PRAGMA journal_mode=MEMORY")
+
+    sqlalchemy.event.listen(sqlalchemy.engine.Engine, "connect", unsynced)
     try:
         store = SqlAlchemyStore(aside_uri, artifact_root(f"sqlite:///{path}"))
         store.engine.dispose()
         SqlAlchemyStore._engine_map.pop(aside_uri, None)
+        _fsync(aside)
         os.replace(aside, path)
+        _fsync(path.parent)
     finally:
+        sqlalchemy.event.remove(sqlalchemy.engine.Engine, "connect", unsynced)
         aside.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def release() -> None:

@@ -276,7 +276,7 @@ def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_
         while line and "creating the MLflow store" not in line:
             line = proc.stderr.readline()
         assert line, proc.communicate()
-        time.sleep(0.5)  # inside MLflow's schema migrations
+        time.sleep(0.2)  # inside MLflow's schema migrations (about 1 s since the store is built unsynced)
         seconds, _, err = signal_and_wait(proc, signal.SIGINT)
     finally:
         stop(proc)
