@@ -352,8 +352,9 @@ class TrackingSettings(_Section):
     """Draw and log the run's figures (a sweep of hundreds of runs may skip them: the
     report redraws them from the artifacts, and they cost more than the training)."""
     series_every: int = ranged(10, 1)
-    """Log every k-th episode of the per-episode series (the artifacts keep every episode;
-    at every episode, MLflow's metric inserts cost more than the training)."""
+    """Log the series at about every k-th episode: every k-th episode of the per-episode ones,
+    every (k // stats_every)-th window and every (k // eval.every)-th evaluation (the artifacts
+    keep every episode and evaluation; MLflow's metric inserts cost more than the training)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -162,14 +162,18 @@ def result_record(result: RunResult, wall_seconds: float, folder: Path, figures:
     ts = int(time.time() * 1000)
     metrics = [(k, float(v), ts, 0) for k, v in summary.items()]
     k = s.tracking.series_every
-    eps = np.arange(k, result.episodes + 1, k)
-    metrics += [("episode_reward", float(r), ts, int(e)) for e, r in zip(eps, result.rewards[k - 1 :: k])]
-    metrics += [("epsilon", float(x), ts, int(e)) for e, x in zip(eps, result.epsilons[k - 1 :: k])]
+    episodes = np.arange(1, result.episodes + 1)
+    series = {"episode_reward": (episodes, result.rewards, 1), "epsilon": (episodes, result.epsilons, 1)}
     steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
     for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
-        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+        series[name] = (steps, vals, s.run.stats_every)
     for name, (steps, vals) in eval_series.items():
-        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps, vals)]
+        series[name] = (steps, vals, s.eval.every)
+    for name, (steps, vals, period) in series.items():
+        # A series with a point every ``period`` episodes keeps every (k // period)-th: each
+        # about every k-th episode, and in step with the others when k is a multiple of period.
+        m = max(1, k // period)
+        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps[m - 1 :: m], vals[m - 1 :: m])]
 
     import yaml
 

@@ -121,6 +121,30 @@ def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
     assert [m.value for m in hist] == result.rewards[4::5].tolist()
 
 
+def test_every_series_is_thinned_in_step_with_the_others(compose, mlflow_uri):
+    result, _, run_id = _run(
+        compose,
+        mlflow_uri,
+        "run.max_episodes=60",
+        "run.wins_to_solve=1000",
+        "run.stats_every=5",
+        "eval.every=10",
+        "eval.starts=3",
+        "tracking.figures=false",
+        "tracking.series_every=20",
+    )
+    client = MlflowClient(mlflow_uri)
+    steps = {k: [m.step for m in client.get_metric_history(run_id, k)] for k in ("episode_reward", "epsilon")}
+    for k in ("window_reward_min", "window_reward_mean", "window_reward_max", "eval_success", "eval_return_mean"):
+        steps[k] = [m.step for m in client.get_metric_history(run_id, k)]
+    assert all(s == [20, 40, 60] for s in steps.values()), steps  # every 4th window, every 2nd evaluation
+    assert result.evaluation.episodes.tolist() == [10, 20, 30, 40, 50, 60]  # eval.npz keeps every one
+    win = client.get_metric_history(run_id, "window_reward_max")
+    assert [m.value for m in win] == [result.rewards[e - 5 : e].max() for e in (20, 40, 60)]
+    ev = client.get_metric_history(run_id, "eval_success")
+    assert [m.value for m in ev] == result.evaluation.success[1::2].tolist()
+
+
 def test_run_names_lead_with_seed_and_modality_and_show_only_changed_parameters(compose):
     def name(*overrides):
         return run_name(settings_from_dict(compose(*overrides)))

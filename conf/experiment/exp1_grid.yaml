@@ -33,8 +33,8 @@ tracking:
   tags:
     experiment: exp1
   figures: false     # hundreds of runs: the report redraws the figures from the artifacts
-  series_every: 100  # episode_reward and epsilon at every 100th episode, with the windows (stats_every): MLflow's
-                     # metric inserts were most of a 10,000-episode run's logging; episodes.npz keeps every episode
+  series_every: 200  # every series at every 200th episode (50 points in 10,000; the windows and evaluations every
+                     # second): MLflow's metric inserts were most of a long run's logging; the .npz files keep every point
 
 hydra:
   sweeper:
