@@ -128,7 +128,7 @@ def run_study(
             if counted(study) < defn.n_trials:
                 # the command fails stale trials too: a stopped worker's, once the others are done
                 tick = functools.partial(fail_stale, study, options.grace_seconds)
-                for problem in run_workers(job, options.workers, echo, open_tracking, tick):
+                for problem in run_workers(job, options.workers, echo, open_tracking, tick, storage.engine):
                     echo(f"mcq.study: {problem}")
             else:
                 open_tracking()

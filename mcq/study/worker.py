@@ -1,6 +1,6 @@
 """One worker process: load the study and run Optuna's own loop, ``study.optimize``, until the budget.
 
-``study.workers=N`` starts N of these (spawned: none inherits another's database connections);
+``study.workers=N`` forks N of these (:func:`run_workers` says what they must not inherit);
 with one, it runs in the command's own process. Optuna does the rest: the heartbeat and the
 re-run of stale trials (:mod:`mcq.study.storage`), WAITING trials before sampling, and
 ``MaxTrialsCallback`` once COMPLETE + PRUNED reach ``n_trials``; each worker stops at its next
@@ -55,7 +55,7 @@ say = functools.partial(print, flush=True)
 
 @dataclass(frozen=True)
 class WorkerJob:
-    """Everything a worker process needs (picklable: it crosses a spawn)."""
+    """Everything a worker process needs."""
 
     study_name: str
     storage_url: str
@@ -138,10 +138,19 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
                 objective.trial_id = None
 
 
-def _process_main(job: WorkerJob, index: int) -> None:
-    """Entry point of a spawned worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line)."""
+def _process_main(job: WorkerJob, index: int, handlers: dict) -> None:
+    """Entry point of a forked worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line).
+
+    It starts with SIGINT and SIGTERM blocked and the command's ``on_signal`` installed (both
+    inherited, see :func:`run_workers`): the command's own handlers go back first, and a signal
+    that arrived meanwhile is raised as they are unblocked, inside the ``try``.
+    """
+    for s, handler in handlers.items():
+        if handler is not None:
+            signal.signal(s, handler)
     signals.install()
     try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, signals.HANDLED)
         run_worker(job, index, echo=say)
     except KeyboardInterrupt as exc:
         sys.exit(signals.exit_code(exc))
@@ -150,13 +159,24 @@ def _process_main(job: WorkerJob, index: int) -> None:
         sys.exit(1)
 
 
-def run_workers(job: WorkerJob, n: int, echo, on_start, tick) -> list[str]:
+def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[str]:
     """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
 
     ``on_start()`` runs while the worker processes start, so that this process's own set-up
     overlaps theirs; ``tick()`` every heartbeat while they run. SIGINT reaches the workers from
     the terminal itself; a SIGTERM sent to this command alone is passed on to them. Either way
     this raises KeyboardInterrupt once every worker has ended.
+
+    The workers are forked: they inherit the imports (Optuna, SQLAlchemy, Hydra, numpy) that
+    a spawned worker paid again, about 2.5 CPU s each. What a fork must not hand on:
+
+    - database connections: ``engine``, the command's own storage's, is disposed first, so
+      that its pool holds none (SQLAlchemy's documented way before a fork); the command opens
+      new ones when it next reads. Each worker opens its own storage;
+    - MLflow: the command opens its tracking in ``on_start``, after the fork;
+    - threads: there are none yet (Optuna's heartbeat threads run in the workers);
+    - ``on_signal``, installed here for the command: SIGINT and SIGTERM are blocked across the
+      fork, and the child puts the command's own handlers back before it takes them.
     """
     if n == 1:
         on_start()
@@ -164,7 +184,7 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick) -> list[str]:
         return []
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in signals.HANDLED}
-    procs = [mp.get_context("spawn").Process(target=_process_main, args=(job, i)) for i in range(n)]
+    procs = [mp.get_context("fork").Process(target=_process_main, args=(job, i, old)) for i in range(n)]
 
     def on_signal(signum, frame):
         stop.append(signum)
@@ -175,8 +195,13 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick) -> list[str]:
     for s in old:
         signal.signal(s, on_signal)
     try:
-        for p in procs:
-            p.start()
+        engine.dispose()
+        signal.pthread_sigmask(signal.SIG_BLOCK, signals.HANDLED)
+        try:
+            for p in procs:
+                p.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, signals.HANDLED)  # one that came meanwhile: on_signal now
         try:
             on_start()
         except BaseException:
