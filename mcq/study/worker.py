@@ -177,6 +177,10 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     - threads: there are none yet (Optuna's heartbeat threads run in the workers);
     - ``on_signal``, installed here for the command: SIGINT and SIGTERM are blocked across the
       fork, and the child puts the command's own handlers back before it takes them.
+
+    The compiled kernels are loaded here first (:func:`mcq.cli.warm_up`, a one-episode
+    untracked run of the study's run config, as the forked launcher does for a sweep), so that
+    the workers share them instead of each loading them for its first trial (about 1 CPU s each).
     """
     if n == 1:
         on_start()
@@ -195,6 +199,9 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     for s in old:
         signal.signal(s, on_signal)
     try:
+        from mcq.cli import warm_up
+
+        warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})  # MLflow: after the fork
         engine.dispose()
         signal.pthread_sigmask(signal.SIG_BLOCK, signals.HANDLED)
         try:
