@@ -186,6 +186,10 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
         on_start()
         run_worker(job, 0, echo)
         return []
+    from mcq.cli import warm_up
+
+    # untracked (MLflow only after the fork), and before on_signal, so that Ctrl-C stops it as it would a run
+    warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in signals.HANDLED}
     procs = [mp.get_context("fork").Process(target=_process_main, args=(job, i, old)) for i in range(n)]
@@ -199,9 +203,6 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     for s in old:
         signal.signal(s, on_signal)
     try:
-        from mcq.cli import warm_up
-
-        warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})  # MLflow: after the fork
         engine.dispose()
         signal.pthread_sigmask(signal.SIG_BLOCK, signals.HANDLED)
         try:
