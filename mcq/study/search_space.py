@@ -11,6 +11,7 @@ a hundred failed trials. ``log: complement`` samples ``1 - value`` on a log scal
 from __future__ import annotations
 
 import itertools
+import json
 from dataclasses import dataclass, replace
 from enum import Enum, StrEnum
 from typing import Any, Optional
@@ -193,12 +194,20 @@ def _param(key: str, spec: dict, cfg: dict) -> Param:
             p = replace(p, low=int(p.low), high=int(p.high), step=None if p.step is None else int(p.step))
         ends = [("low", p.low), ("high", p.high)]
     # Every value of the range must be one the run accepts; the ends are enough, as every run rule is an interval.
-    for field, value in ends:
-        try:
-            settings_from_dict(SearchSpace((p,)).apply(cfg, {p.label: value}))
-        except ConfigError as exc:
-            raise ConfigError(f"{at}.{field}", value, f"{exc.key} {exc.allowed}") from None
+    checked = json.dumps([p.label, ends, cfg], sort_keys=True, default=str)
+    if checked not in _ALLOWED_ENDS:
+        for field, value in ends:
+            try:
+                settings_from_dict(SearchSpace((p,)).apply(cfg, {p.label: value}))
+            except ConfigError as exc:
+                raise ConfigError(f"{at}.{field}", value, f"{exc.key} {exc.allowed}") from None
+        _ALLOWED_ENDS.add(checked)
     return p
+
+
+_ALLOWED_ENDS: set[str] = set()
+"""The end checks that passed in this process: each costs about 20 ms through OmegaConf, a space
+has a dozen, and a command validates its config twice (the command line, then Hydra's job)."""
 
 
 def parse_space(space: Any, cfg: dict) -> SearchSpace:
