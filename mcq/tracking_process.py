@@ -55,6 +55,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from mcq import signals
 from mcq.parent_death import die_with_parent
 
 __all__ = ["start", "discard", "end", "serves", "tracker", "ForkedRunTracker"]
@@ -116,7 +117,7 @@ def start(argv: list[str]) -> None:
     for stream in (sys.stdout, sys.stderr):  # else the child would write this process's buffered lines again
         stream.flush()
     parent = os.getpid()
-    pid = os.fork()
+    pid = signals.fork()
     if pid == 0:  # the child: serve, then end without running the parent's exit handlers
         ours.close()
         try:
@@ -136,7 +137,7 @@ def _start_server() -> None:
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
     parent = os.getpid()
-    pid = os.fork()
+    pid = signals.fork()
     if pid == 0:
         try:
             _serve_sweep(listener, parent)
@@ -323,10 +324,9 @@ class ForkedRunTracker:
 
 def _serve(conn, parent: int) -> None:
     """The child: import MLflow, then track the one run the command hands over."""
-    from mcq import signals
-
     try:
         signals.install()  # Ctrl-C and SIGTERM end the run here as in any run
+        signals.take_held()  # held since the fork (signals.fork)
         if not die_with_parent(parent, signal.SIGKILL):
             return
         import mlflow  # noqa: F401
@@ -402,11 +402,10 @@ def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str,
 
 def _serve_sweep(listener, parent: int) -> None:
     """The sweep's tracking server: import MLflow, then fork a tracker per connecting process."""
-    from mcq import signals
-
     trackers: list[int] = []
     try:
         signals.install()
+        signals.take_held()  # held since the fork (signals.fork)
         if not die_with_parent(parent, signal.SIGKILL):
             return
         import mlflow  # noqa: F401
@@ -424,10 +423,11 @@ def _serve_sweep(listener, parent: int) -> None:
                 conn.close()
                 continue
             _open_store(first)
-            pid = os.fork()
+            pid = signals.fork()
             if pid == 0:  # a tracker, which ends when its process's connection closes
                 listener.close()
                 try:
+                    signals.take_held()
                     _serve_runs(conn, first)
                 finally:
                     from mcq.store import release

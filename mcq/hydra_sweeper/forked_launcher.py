@@ -42,6 +42,7 @@ from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, open_dict
 
+from mcq import signals
 from mcq.parent_death import die_with_parent
 
 GRACE_SECONDS = 0.5
@@ -137,7 +138,7 @@ class _Pool:
             stream.flush()
         ours, theirs = self.ctx.Pipe()
         proc = self.ctx.Process(target=_serve, args=(self.launcher, theirs, os.getpid()), daemon=True)
-        proc.start()
+        signals.start(proc)  # no signal in the child before its try (it takes them there)
         theirs.close()
         self.conns[ours] = (proc, None)
         return ours
@@ -244,6 +245,7 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
     if not die_with_parent(parent, signal.SIGTERM):
         return
     try:
+        signals.take_held()
         while (job := conn.recv()) is not None:
             try:
                 ret = launcher.run_one(*job)

@@ -150,7 +150,7 @@ def _process_main(job: WorkerJob, index: int, handlers: dict) -> None:
             signal.signal(s, handler)
     signals.install()
     try:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, signals.HANDLED)
+        signals.take_held()  # held since the fork (signals.start)
         run_worker(job, index, echo=say)
     except KeyboardInterrupt as exc:
         sys.exit(signals.exit_code(exc))
@@ -204,12 +204,8 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
         signal.signal(s, on_signal)
     try:
         engine.dispose()
-        signal.pthread_sigmask(signal.SIG_BLOCK, signals.HANDLED)
-        try:
-            for p in procs:
-                p.start()
-        finally:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, signals.HANDLED)  # one that came meanwhile: on_signal now
+        for p in procs:
+            signals.start(p)  # one that comes meanwhile reaches on_signal as each returns
         try:
             on_start()
         except BaseException:
