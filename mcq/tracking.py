@@ -308,8 +308,15 @@ class RunTracker:
             self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
 
     def log_artifacts(self, local_dir: str | Path, artifact_path: str | None = None) -> None:
+        """The files of ``local_dir``, through the run's artifact repository (MLflow's own, for
+        the artifact URI the run was created with). ``MlflowClient.log_artifacts`` reads the
+        whole run back from the store (its params, tags and metrics) only to learn that URI:
+        about 15 ms of the 50 ms a short run's tracking costs."""
+        from mlflow.store.artifact.artifact_repository_registry import get_artifact_repository
+
         with faults(self.uri, self.run_id):
-            self.client.log_artifacts(self.run_id, str(local_dir), artifact_path)
+            repo = get_artifact_repository(self.run.info.artifact_uri, tracking_uri=self.uri)
+            repo.log_artifacts(str(local_dir), artifact_path)
 
     def log_record(self, record: RunRecord, folder: str | Path) -> None:
         """A run's metrics and tags, and the files of ``folder`` (its artifacts, in one call)."""
