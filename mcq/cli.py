@@ -150,8 +150,7 @@ def warm_up(cfg) -> None:
 
     The compiled kernels (a one-episode run of the first job's settings, evaluated: about
     0.5 s a process), matplotlib and the figures when the jobs draw them (about 0.4 s a
-    process), and MLflow with the store when the jobs log in their own processes (a command
-    without a tracking server, :mod:`mcq.tracking_process`).
+    process), and MLflow with the store, which every worker's runs log to.
     """
     from mcq.settings import settings_from_dict
     from mcq.training import train
@@ -169,7 +168,7 @@ def warm_up(cfg) -> None:
 
         with held():  # as the jobs would import it (mcq.tracking.record)
             import mcq.figures  # noqa: F401
-    if settings.tracking.enabled and not tracking_process.serves():
+    if settings.tracking.enabled:
         from mcq.store import open_store
         from mcq.tracking import experiment_id
 

@@ -30,17 +30,9 @@ one-line faults, params in the same step as the run, and the same end. Its lifec
   trains; the progress callback asks (:meth:`ForkedRunTracker.check`), so a long run stops
   at its next report instead of training for nothing.
 
-A sweep (``-m``) forks a tracking server instead (:func:`start`): a child that imports MLflow
-while the command composes and checks the sweep, opens the store once, then forks one tracker
-per process that connects to it (each of the forked launcher's workers at its first job, or
-the launching process when it runs jobs itself), which tracks that process's runs one after
-the other with the same protocol. The
-sweep's processes never import MLflow, and its import and the store's opening no longer
-stand between the command's start and its workers (about 1.9 s of a 20-seed sweep's 4.8 s).
-A tracker has no parent-death signal: it ends its run KILLED when its process's connection
-closes mid-run (a worker killed outright), and ends itself when it closes between runs.
-Launchers whose jobs run in fresh interpreters (joblib, submitit) get no server; their jobs
-log in their own processes.
+A sweep (``-m``) forks no tracking process: its jobs log in their own processes (the forked
+launcher's workers inherit a warm client, :func:`mcq.cli.warm_up`). No mcq process listens on
+a socket that another local user could reach.
 """
 
 from __future__ import annotations
@@ -58,7 +50,7 @@ from pathlib import Path
 from mcq import signals
 from mcq.parent_death import die_with_parent
 
-__all__ = ["start", "discard", "end", "serves", "tracker", "ForkedRunTracker"]
+__all__ = ["start", "discard", "end", "tracker", "ForkedRunTracker"]
 
 _NOT_ONE_TRACKED_RUN = {
     "-m",
@@ -88,13 +80,7 @@ class _Child:
 
 
 _children: list[_Child] = []
-_server: dict = {}
-"""The sweep's tracking server: its ``address``, ``pid`` and ``owner`` (the command's pid)."""
-_connection: list[_Child] = []
-"""This process's connection to the server (made at its first run)."""
 _SWEEP = {"-m", "--multirun"}
-_OWN_PROCESSES = ("hydra/launcher=joblib", "hydra/launcher=slurm", "hydra/launcher=submitit")
-"""Launchers whose jobs run in fresh interpreters, which inherit no server."""
 
 
 def start(argv: list[str]) -> None:
@@ -107,9 +93,7 @@ def start(argv: list[str]) -> None:
         a.replace(" ", "").lower() == "tracking.enabled=false" for a in argv
     ):
         return
-    if words & _SWEEP:
-        if not any(a.replace(" ", "").startswith(_OWN_PROCESSES) for a in argv):
-            _start_server()
+    if words & _SWEEP:  # a sweep's jobs log in their own processes (the forked launcher's workers)
         return
     from multiprocessing import Pipe
 
@@ -128,53 +112,10 @@ def start(argv: list[str]) -> None:
     _children.append(_Child(pid, ours, parent))
 
 
-def _start_server() -> None:
-    """Fork the sweep's tracking server, listening before the fork: a process may connect at once."""
-    from multiprocessing.connection import Listener
-
-    address = f"\0mcq-tracking-{os.getpid()}-{os.urandom(4).hex()}"  # Linux's abstract namespace: no file
-    listener = Listener(address, family="AF_UNIX", backlog=64)
-    for stream in (sys.stdout, sys.stderr):
-        stream.flush()
-    parent = os.getpid()
-    pid = signals.fork()
-    if pid == 0:
-        try:
-            _serve_sweep(listener, parent)
-        finally:
-            os._exit(0)
-    listener.close()
-    _server.update(address=address, pid=pid, owner=parent)
-
-
-def serves() -> bool:
-    """Whether this process's runs are tracked by the sweep's tracking server."""
-    return bool(_server)
-
-
 def _take() -> _Child | None:
     if not _children or _children[0].owner != os.getpid():
         return None
     return _children.pop()
-
-
-def _connect() -> _Child | None:
-    """This process's connection to the sweep's tracking server (None: there is none)."""
-    if _connection and _connection[0].owner == os.getpid():
-        return _connection[0]
-    if not _server:
-        return None
-    from multiprocessing.connection import Client
-
-    if _connection:  # the launching process's, inherited by a worker: not this process's to use
-        _connection.pop().conn.close()
-    try:
-        conn = Client(_server["address"], family="AF_UNIX")
-    except OSError:  # the server has ended (the command is ending): track here
-        _server.clear()
-        return None
-    _connection.append(_Child(None, conn, os.getpid()))
-    return _connection[0]
 
 
 def discard() -> None:
@@ -187,20 +128,9 @@ def discard() -> None:
 def end() -> None:
     """At the command's end: no child, server or connection of this process outlives it."""
     discard()
-    if _connection and _connection[0].owner == os.getpid():
-        _connection.pop().conn.close()  # its tracker ends with it
-    if _server and _server["owner"] == os.getpid():
-        try:  # it stops taking connections and waits for its trackers, which end with their processes
-            os.kill(_server["pid"], signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        _reap(_Child(_server["pid"], None, os.getpid()), kill=False)
-        _server.clear()
 
 
 def _reap(child: _Child, kill: bool) -> None:
-    if child.pid is None:  # the process's connection to the server: kept for its next run
-        return
     if kill:
         try:
             os.kill(child.pid, signal.SIGKILL)
@@ -216,7 +146,7 @@ def _reap(child: _Child, kill: bool) -> None:
 
 def tracker(tracking, name: str, params: dict, tags: dict[str, str], figures: bool = True):
     """A :class:`ForkedRunTracker` on the command's child when it has one, else a :class:`~mcq.tracking.RunTracker`."""
-    child = _take() or _connect()
+    child = _take()
     if child is None:
         from mcq.tracking import RunTracker
 
@@ -278,9 +208,6 @@ class ForkedRunTracker:
 
     def _gone(self) -> None:
         self.gone = True
-        if self.child in _connection:  # the next run connects anew
-            _connection.remove(self.child)
-            self.child.conn.close()
 
     def check(self) -> None:
         """Raise the store's fault if the child has met one (called between training chunks)."""
@@ -398,98 +325,6 @@ def _track(conn, parent: int, tracking, name: str, params: dict, tags: dict[str,
             _tell(conn, "failed", fields(exc))
             ended = False
         _tell(conn, "ended", (run.run_id, run.experiment_id, outcome[0] if ended else None))
-
-
-def _serve_sweep(listener, parent: int) -> None:
-    """The sweep's tracking server: import MLflow, then fork a tracker per connecting process."""
-    trackers: list[int] = []
-    try:
-        signals.install()
-        signals.take_held()  # held since the fork (signals.fork)
-        if not die_with_parent(parent, signal.SIGKILL):
-            return
-        import mlflow  # noqa: F401
-        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
-        import sqlalchemy.dialects.sqlite  # noqa: F401
-
-        import mcq.tracking  # noqa: F401
-
-        while True:
-            conn = listener.accept()
-            trackers = [pid for pid in trackers if os.waitpid(pid, os.WNOHANG)[0] == 0]
-            try:
-                first = conn.recv()  # sent with the connection: its first run's "open"
-            except (EOFError, OSError):
-                conn.close()
-                continue
-            _open_store(first)
-            pid = signals.fork()
-            if pid == 0:  # a tracker, which ends when its process's connection closes
-                listener.close()
-                try:
-                    signals.take_held()
-                    _serve_runs(conn, first)
-                finally:
-                    from mcq.store import release
-
-                    release()
-                    os._exit(0)
-            trackers.append(pid)
-            conn.close()
-    except BaseException:  # Ctrl-C, or the command's SIGTERM at its end (:func:`end`)
-        pass
-    finally:
-        for s in signals.HANDLED:
-            signal.signal(s, signal.SIG_IGN)
-        listener.close()
-        for pid in trackers:  # each ends its run, if it holds one, and ends once its connection closes
-            try:
-                os.waitpid(pid, 0)
-            except ChildProcessError:
-                pass
-        from mcq.store import release
-
-        release()  # it opened the store for its trackers; it ends by os._exit
-
-
-def _open_store(message) -> None:
-    """Open the store of a run's "open" here, once, for every tracker forked after to inherit.
-
-    Its first opening (checks, orphans, the experiment's id: about 0.3 s) would otherwise be
-    paid by each tracker, while its process waits. A store that fails is left to the tracker,
-    which says so in the run's own words.
-    """
-    from mcq.store import open_store
-    from mcq.tracking import experiment_id
-
-    kind, payload = message
-    if kind != "open":
-        return
-    tracking = payload[0]
-    try:
-        experiment_id(open_store(tracking.uri), tracking.experiment, tracking.uri)
-    except Exception:
-        pass
-
-
-def _serve_runs(conn, message) -> None:
-    """One process's runs, one after the other, until its connection closes."""
-    from mcq.store import PID_TAG
-
-    try:
-        while True:
-            kind, payload = message
-            if kind != "open":
-                return
-            _track(conn, int(payload[3].get(PID_TAG, 0)), *payload)
-            try:
-                message = conn.recv()
-            except (EOFError, OSError):
-                return
-    except BaseException:  # a signal between runs: nothing to end
-        pass
-    finally:
-        conn.close()
 
 
 class _CommandGone(Exception):

@@ -8,9 +8,10 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
-from lifecycle_support import LONG_RUN, copy_store, env, runs, session_processes, start, stop, wait_for
+from lifecycle_support import LONG_RUN, command, copy_store, env, runs, session_processes, start, stop, wait_for
 from mlflow.tracking import MlflowClient
 
 from mcq.cli import tracked_run
@@ -98,10 +99,10 @@ def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
     assert session_processes(bad.pid) == []
 
 
-def test_a_sweep_worker_killed_outright_has_its_run_ended_killed_by_its_tracker(tmp_path, mlflow_template):
-    """A sweep's runs are logged by the command's tracking server: a worker killed outright
-    (SIGKILL, out of memory) has its run ended at once, the others go on, and the command
-    leaves no process behind."""
+def test_a_sweep_worker_killed_outright_has_its_run_ended_killed_by_the_next_command(tmp_path, mlflow_template):
+    """A sweep's runs are logged by its workers: a worker killed outright (SIGKILL, out of
+    memory) cannot end its run, the others go on, the command leaves no process behind, and
+    the next command on the store marks the orphan KILLED with the reason."""
     db = copy_store(mlflow_template, tmp_path)
     proc = start(tmp_path, "-m", *LONG_RUN, "run.seed=0,1")
     try:
@@ -109,16 +110,19 @@ def test_a_sweep_worker_killed_outright_has_its_run_ended_killed_by_its_tracker(
         client = MlflowClient(f"sqlite:///{db}")
         victim_run, other_run = (r for r, _ in runs(db))
         victim = int(client.get_run(victim_run).data.tags[PID_TAG])
-        assert victim != proc.pid  # a worker's run, logged by a tracker: no MLflow in the worker
+        assert victim != proc.pid  # a worker's run, logged in the worker
         os.kill(victim, signal.SIGKILL)
-        wait_for(lambda: dict(runs(db))[victim_run] == "KILLED", proc=proc)
+        time.sleep(1)
         assert dict(runs(db))[other_run] == "RUNNING"  # the other worker's run goes on
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
         stop(proc)
     assert proc.returncode == 130, err
-    assert dict(runs(db)) == {victim_run: "KILLED", other_run: "KILLED"}
+    assert dict(runs(db)) == {victim_run: "RUNNING", other_run: "KILLED"}
+    assert session_processes(proc.pid) == []
+    done = command(tmp_path, "run.max_episodes=1", "tracking.figures=false")
+    assert done.returncode == 0, done.stderr
+    assert dict(runs(db))[victim_run] == "KILLED"
     reason = client.get_run(victim_run).data.tags[KILLED_REASON_TAG]
     assert f"process {victim} " in reason
-    assert session_processes(proc.pid) == []
