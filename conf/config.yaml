@@ -14,11 +14,11 @@ defaults:
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
   # Hydra's basic sweeper, composing a sweep's jobs from one composition per choice of config
-  # groups instead of twice per job (mcq/hydra_sweeper, installed as hydra_plugins.mcq_sweeper)
+  # groups instead of twice per job (mcq/commands/hydra_plugins, installed as hydra_plugins.mcq_sweeper)
   - override hydra/sweeper: cached
   # A sweep's jobs on every core: workers forked from the launching process once it has loaded
   # the kernel and composed, which inherit both; their runs are logged by the command's tracking
-  # server (mcq/hydra_sweeper/forked_launcher.py, mcq/tracking_process.py;
+  # server (mcq/commands/hydra_plugins/forked_launcher.py, mcq/tracking_process.py;
   # hydra/launcher=basic runs them one after the other)
   - override hydra/launcher: forked
 
@@ -28,4 +28,4 @@ hydra:
   output_subdir: null   # the resolved config is logged to MLflow (config.yaml); no .hydra/ folder per job
   callbacks:
     summary:   # a multirun's one closing summary (jobs, statuses, solved per configuration, UI command)
-      _target_: mcq.sweep_summary.SweepSummary
+      _target_: mcq.commands.sweep_summary.SweepSummary

@@ -1,7 +1,7 @@
-"""``python -m mcq``: see :mod:`mcq.cli`."""
+"""``python -m mcq``: see :mod:`mcq.commands.run`."""
 
 import sys
 
-from mcq.cli import main
+from mcq.commands.run import main
 
 sys.exit(main())

@@ -8,8 +8,8 @@ import shutil
 
 import pytest
 
-from mcq.cli import CONF_DIR
-from mcq.config_check import compose_config
+from mcq.commands.run import CONF_DIR
+from mcq.config.check import compose_config
 
 
 @pytest.fixture(scope="session")
@@ -21,7 +21,7 @@ def mlflow_template(tmp_path_factory):
     folder under an exclusive ``flock`` (``fcntl``, as pytest-xdist's docs do with the filelock
     package, which mcq does not install); the others wait for it and reuse it.
     """
-    from mcq.store import open_store
+    from mcq.tracking.store import open_store
 
     folder = _shared_folder(tmp_path_factory, "mlflow-template")
     db = folder / "mlflow.db"
@@ -51,8 +51,8 @@ def compiled_kernel(tmp_path_factory):
     exclusive ``flock``, dense and sparse tables, the greedy evaluation and the gym engine's
     compiled parts; the other waits, then loads it from the cache like every later process.
     """
-    from mcq.settings import settings_from_dict
-    from mcq.training import train
+    from mcq.config.schema import settings_from_dict
+    from mcq.engines.training import train
 
     off = {"tracking": {"enabled": False}}
     configs = (
@@ -91,25 +91,25 @@ def compose():
 # bounded by its longest chain. So these are collected first, then every other slow test, then
 # the fast ones. An entry that goes stale costs only balance, never a test.
 LONGEST_FIRST = (
-    "tests/test_study_workers.py::test_ctrl_c_of_the_group_then_a_resume_holds_the_budget",
-    "tests/test_study_workers.py::test_a_killed_worker_then_a_resume",
-    "tests/test_study_workers.py::test_a_worker_stopped_past_the_grace_period",
-    "tests/test_tracking_server.py",
-    "tests/test_study_workers.py::test_two_commands_started_together",
-    "tests/test_store_faults.py::test_a_tracking_server_stopped_mid_run",
-    "tests/test_study.py::test_a_tracked_study_its_resume_and_a_comparison",
-    "tests/test_lifecycle.py::test_ctrl_c_while_the_store_is_created",
-    "tests/test_mlflow_ui.py",
-    "tests/test_study.py::test_the_objective_metric_sets_the_direction",
-    "tests/test_fast_engine.py::test_kernel_cache_is_dropped",
-    "tests/test_launchers.py::test_joblib_sweep",
-    "tests/test_engine_parity.py::test_default_fm0_run_solves_identically",
-    "tests/test_cli.py::test_ctrl_c_ends_the_run_as_killed",
-    "tests/test_bench.py::test_quick_benchmark",
-    "tests/test_store_faults.py::test_an_unwritable_folder",
-    "tests/test_tracking_process.py::test_a_command_logs_what_a_run_in_process_logs",
-    "tests/test_cli.py::test_fm3_run_from_the_command_line",
-    "tests/test_study.py::test_a_failing_trial_is_recorded",
+    "tests/study/test_study_workers.py::test_ctrl_c_of_the_group_then_a_resume_holds_the_budget",
+    "tests/study/test_study_workers.py::test_a_killed_worker_then_a_resume",
+    "tests/study/test_study_workers.py::test_a_worker_stopped_past_the_grace_period",
+    "tests/tracking/test_tracking_server.py",
+    "tests/study/test_study_workers.py::test_two_commands_started_together",
+    "tests/tracking/test_store_faults.py::test_a_tracking_server_stopped_mid_run",
+    "tests/study/test_study.py::test_a_tracked_study_its_resume_and_a_comparison",
+    "tests/commands/test_lifecycle.py::test_ctrl_c_while_the_store_is_created",
+    "tests/tracking/test_mlflow_ui.py",
+    "tests/study/test_study.py::test_the_objective_metric_sets_the_direction",
+    "tests/engines/test_fast_engine.py::test_kernel_cache_is_dropped",
+    "tests/commands/test_launchers.py::test_joblib_sweep",
+    "tests/engines/test_engine_parity.py::test_default_fm0_run_solves_identically",
+    "tests/commands/test_cli.py::test_ctrl_c_ends_the_run_as_killed",
+    "tests/bench/test_bench.py::test_quick_benchmark",
+    "tests/tracking/test_store_faults.py::test_an_unwritable_folder",
+    "tests/tracking/test_tracking_process.py::test_a_command_logs_what_a_run_in_process_logs",
+    "tests/commands/test_cli.py::test_fm3_run_from_the_command_line",
+    "tests/study/test_study.py::test_a_failing_trial_is_recorded",
 )
 
 

@@ -1,78 +1,8 @@
-"""``python -m mcq.report experiment=exp3``: the report of an experiment's logged runs.
-
-A Hydra app on the shared entry path (:mod:`mcq.entry`): its keys are declared in
-:mod:`mcq.report.settings`; ``--help`` lists them. Bad input prints one line naming the key,
-the value and what is allowed, and exits with 2.
-"""
-
-from __future__ import annotations
+"""``python -m mcq.report``: see :mod:`mcq.commands.report`."""
 
 import sys
-from pathlib import Path
 
-from mcq.entry import CONF_DIR, App, run
-from mcq.report.settings import ReportSettings, register_report_schema
-
-__all__ = ["main", "validate", "APP"]
-
-
-def validate(cfg) -> ReportSettings:
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    from mcq.config_errors import from_omegaconf, unknown_key
-
-    for key in cfg:  # +key=value passes Hydra's struct check; the schema has no such key
-        if key not in ReportSettings.__dataclass_fields__ and key != "hydra":
-            raise unknown_key(ReportSettings, key, cfg[key])
-    try:
-        return OmegaConf.to_object(cfg)
-    except OmegaConfBaseException as exc:
-        raise from_omegaconf(exc, OmegaConf.to_container(cfg)) from None
-
-
-def report(s: ReportSettings) -> int:
-    from mcq.entry import EXIT_BAD_INPUT, fail
-    from mcq.report.build import ReportError, build_report
-    from mcq.report.publish import log_report
-    from mcq.report.runs import RunStore
-    from mcq.report.study_report import build_study_report
-    from mcq.report.tuned import tuned_section
-
-    uri = s.tracking.uri
-    try:
-        with RunStore(uri) as store:
-            tuned = tuned_section(store)
-            echo = lambda m: print(f"mcq.report: {m}")  # noqa: E731
-            if s.study is not None:
-                result = build_study_report(store, s.study, Path(s.out), tuned=tuned, log=echo)
-            else:
-                result = build_report(store, s.experiment, Path(s.out), seed=s.seed, tuned=tuned, log=echo)
-    except ReportError as exc:
-        return fail("mcq.report", exc, EXIT_BAD_INPUT)
-    for c in result.claims:
-        print(f"mcq.report: [{c.verdict}] {c.statement}: {c.measured}")
-    for c in getattr(result, "claims_greedy", []):
-        print(f"mcq.report: [greedy criterion: {c.verdict}] {c.statement}: {c.measured}")
-    if s.log:
-        rid = log_report(uri, s.tracking.experiment, result, Path(s.out))
-        print(f"mcq.report: logged as MLflow run {rid} in experiment '{s.tracking.experiment}' at {uri}")
-    return 0
-
-
-APP = App(
-    prog="mcq.report",
-    config_name="report_config",
-    validate=validate,
-    job=report,
-    conf_dir=CONF_DIR / "report",
-    register=register_report_schema,
-)
-
-
-def main(argv: list[str] | None = None) -> int:
-    return run(APP, argv)
-
+from mcq.commands.report import main
 
 if __name__ == "__main__":
     sys.exit(main())

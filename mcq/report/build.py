@@ -16,12 +16,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import mcq
-from mcq.greedy_rollout import EVAL_STARTS, greedy_trajectories
+from mcq.engines.greedy_rollout import EVAL_STARTS, greedy_trajectories
 from mcq.report.claims import Claim, Rules, paper_claims
 from mcq.report.records import Configuration, RunRecord, configurations, varying_keys
 from mcq.report.runs import RunStore
-from mcq.seed_statistics import ConfigStats, compare, config_stats, holm
-from mcq.trajectory_similarity import Similarity, similarity, visitation
+from mcq.report.seed_statistics import ConfigStats, compare, config_stats, holm
+from mcq.report.trajectory_similarity import Similarity, similarity, visitation
 
 __all__ = ["Report", "ReportError", "build_report", "PAPER_FIG10", "GRID_PARAMS"]
 
@@ -175,7 +175,7 @@ def build_report(
     log=print,
 ) -> Report:
     """Read the runs tagged ``experiment``, compute everything and write ``out`` (HTML, PNGs, JSON)."""
-    from mcq.figures import q_table_figure, trajectory_figure
+    from mcq.plots.run_figures import q_table_figure, trajectory_figure
     from mcq.report import figures as rf
     from mcq.report.html import render
 

@@ -15,7 +15,7 @@ or ``inconclusive``, never written by hand. The rules (all in :class:`Rules`):
 - *M cannot solve within 10,000 episodes*: holds when no seed solved within the horizon,
   does not hold when any did (one solving seed shows it can); inconclusive when the runs
   stopped before the horizon.
-- *Trajectories do not depend on the modality*: see :mod:`mcq.trajectory_similarity`; does
+- *Trajectories do not depend on the modality*: see :mod:`mcq.report.trajectory_similarity`; does
   not hold when the between-modality distance exceeds the between-seed yardstick by at
   least ``margin`` and the permutation test is significant; holds when the bootstrap 95%
   interval of the excess lies wholly below the margin ("little to no influence");
@@ -37,8 +37,8 @@ import numpy as np
 
 from mcq.report.position_only import position_only_bound
 from mcq.report.records import Configuration
-from mcq.seed_statistics import compare, holm, trend
-from mcq.trajectory_similarity import Similarity
+from mcq.report.seed_statistics import compare, holm, trend
+from mcq.report.trajectory_similarity import Similarity
 
 __all__ = [
     "HOLDS",

@@ -1,6 +1,6 @@
 """The paper's figures re-drawn over many seeds, each showing the spread between seeds.
 
-Per-run figures (the paper's Figs. 2 and 3 for one chosen seed) come from :mod:`mcq.figures`
+Per-run figures (the paper's Figs. 2 and 3 for one chosen seed) come from :mod:`mcq.plots.run_figures`
 unchanged; this module draws the figures that pool seeds: Fig. 4 (the grid), Fig. 5
 (epsilon per decay), Figs. 6 and 8 (mean reward per episode with each seed's solving
 episode), Figs. 7 and 9 (episodes to solve per decay or modality) and Fig. 10 (trajectories
@@ -19,11 +19,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mcq.figures import MAX_LINES, axis_label, evenly  # noqa: E402
-from mcq.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
+from mcq.core.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION  # noqa: E402
+from mcq.core.result import Trajectories  # noqa: E402
+from mcq.plots.run_figures import MAX_LINES, axis_label, evenly  # noqa: E402
 from mcq.report.records import Configuration  # noqa: E402
-from mcq.result import Trajectories  # noqa: E402
-from mcq.trajectory_similarity import GRID, Similarity  # noqa: E402
+from mcq.report.trajectory_similarity import GRID, Similarity  # noqa: E402
 
 __all__ = [
     "grid_figure",
@@ -228,7 +228,7 @@ def trajectories_figure(
     """Fig. 10: greedy trajectories of every solved seed, per modality (column) and bins (row).
 
     One line per seed (its greedy episode from the first shared start, so that the lines
-    stay countable; at most :data:`mcq.figures.MAX_LINES` seeds, spread evenly); the grey
+    stay countable; at most :data:`mcq.plots.run_figures.MAX_LINES` seeds, spread evenly); the grey
     background is the visitation density of all its greedy episodes (every seed's), on the grid
     the similarity measure uses.
     """

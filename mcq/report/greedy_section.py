@@ -1,7 +1,7 @@
 """The report's section on the two solve criteria: survival curves and fixed-budget greedy success.
 
 The paper's criterion (ten wins in a row while exploring) and the greedy one (the robust solve
-of :func:`mcq.metrics.robust_solve`) are set side by side per configuration as Kaplan-Meier
+of :func:`mcq.core.metrics.robust_solve`) are set side by side per configuration as Kaplan-Meier
 curves (:mod:`mcq.report.survival`) and their medians; and each run's greedy success after
 1,000, 3,000 and 10,000 episodes is aggregated as Agarwal et al. (2021) recommend
 (:mod:`mcq.report.aggregate`). Groups and tasks: in a modality experiment with several bins

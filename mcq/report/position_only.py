@@ -11,7 +11,7 @@ goal needs ``U(goal) - U(x0)``; the left wall only takes energy away. Gymnasium'
 semi-implicit Euler, a symplectic scheme, whose energy error stays bounded instead of drifting,
 so the continuous bound carries over to the discrete steps up to a small error.
 
-Computed from :mod:`mcq.mountain_car`'s constants, over the whole range of start positions.
+Computed from :mod:`mcq.core.mountain_car`'s constants, over the whole range of start positions.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mcq.mountain_car import FORCE, GOAL_POSITION, GRAVITY, RESET_HIGH, RESET_LOW
+from mcq.core.mountain_car import FORCE, GOAL_POSITION, GRAVITY, RESET_HIGH, RESET_LOW
 
 __all__ = ["EnergyBound", "position_only_bound"]
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import mcq
+from mcq.core.settings import TrackingSettings
 from mcq.report.runs import REPORT_KIND_TAG
-from mcq.settings import TrackingSettings
-from mcq.tracking import RunTracker, git_commit
+from mcq.tracking.run_tracker import RunTracker, git_commit
 
 __all__ = ["log_report"]
 

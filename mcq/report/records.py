@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcq.metrics import eval_metrics, summary_metrics
-from mcq.result import Evaluation
-from mcq.seed_statistics import UNSOLVED
-from mcq.settings import Settings
+from mcq.core.metrics import eval_metrics, summary_metrics
+from mcq.core.result import Evaluation
+from mcq.core.settings import Settings
+from mcq.report.seed_statistics import UNSOLVED
 
 __all__ = ["RunRecord", "config_of", "Configuration", "configurations", "varying_keys"]
 
@@ -89,12 +89,12 @@ class RunRecord:
 
     @property
     def episodes_to_solve(self) -> float:
-        """Episode of the tenth win in a row, :data:`~mcq.seed_statistics.UNSOLVED` if never."""
+        """Episode of the tenth win in a row, :data:`~mcq.report.seed_statistics.UNSOLVED` if never."""
         return float(self.summary.get("episodes_to_solve", UNSOLVED))
 
     @property
     def episodes_to_robust_solve(self) -> float:
-        """The greedy criterion's solve (:func:`mcq.metrics.robust_solve`), UNSOLVED if never or not evaluated."""
+        """The greedy criterion's solve (:func:`mcq.core.metrics.robust_solve`), UNSOLVED if never or not evaluated."""
         return float(self.summary.get("episodes_to_robust_solve", UNSOLVED))
 
     @property

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mcq.artifacts import read_episodes, read_evaluation, read_q_table, read_trajectories
+from mcq.config.schema import settings_from_dict
+from mcq.core.result import RunResult
 from mcq.report.records import RunRecord
-from mcq.result import RunResult
-from mcq.settings import settings_from_dict
-from mcq.store import faults, mlflow_uri, open_store
+from mcq.tracking.artifacts import read_episodes, read_evaluation, read_q_table, read_trajectories
+from mcq.tracking.store import faults, mlflow_uri, open_store
 
 __all__ = ["RunStore", "REPORT_KIND_TAG"]
 
@@ -127,7 +127,7 @@ class RunStore:
         return read_q_table(self.artifact(record.run_id, "q_table.npz"))
 
     def result(self, record: RunRecord) -> RunResult:
-        """The run rebuilt from its artifacts, complete enough for :mod:`mcq.figures`."""
+        """The run rebuilt from its artifacts, complete enough for :mod:`mcq.plots.run_figures`."""
         final, snaps = self.q_table(record)
         return RunResult(
             settings=record.settings,

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Optional
 
-from mcq.settings import SCHEMA_GROUP, ConfigError, _Section, ranged
+from mcq.config.schema import SCHEMA_GROUP
+from mcq.core.settings import ConfigError, _Section, ranged
 
 __all__ = ["ReportSettings", "ReportTracking", "register_report_schema", "NAME_PATTERN"]
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from mcq.report.build import Figure, Report, ReportError, _save
 from mcq.report.runs import RunStore
-from mcq.seed_statistics import compare, config_stats
+from mcq.report.seed_statistics import compare, config_stats
 
 __all__ = ["build_study_report", "study_figure"]
 

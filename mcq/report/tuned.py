@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 
-from mcq.seed_statistics import compare
+from mcq.report.seed_statistics import compare
 
 __all__ = ["COLUMNS", "tuned_section", "tuned_rows"]
 

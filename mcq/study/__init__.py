@@ -1,7 +1,7 @@
 """Optuna studies: each feedback modality tuned on its own, tracked in MLflow.
 
 The paper compared modalities under one shared parameter set; a study asks how many episodes
-each modality needs with its own parameters tuned. ``python -m mcq.study`` (:mod:`mcq.study.command`).
+each modality needs with its own parameters tuned. ``python -m mcq.study`` (:mod:`mcq.commands.study`).
 """
 
 __all__: list[str] = []

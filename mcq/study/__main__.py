@@ -1,8 +1,8 @@
-"""``python -m mcq.study``: see :mod:`mcq.study.command`."""
+"""``python -m mcq.study``: see :mod:`mcq.commands.study`."""
 
 import sys
 
-from mcq.study.command import main
+from mcq.commands.study import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -24,7 +24,8 @@ from hydra.errors import InstantiationException
 from hydra.utils import get_class, instantiate
 from omegaconf import MISSING, OmegaConf
 
-from mcq.settings import ConfigError, Settings, _Section, ranged, settings_from_dict
+from mcq.config.schema import settings_from_dict
+from mcq.core.settings import ConfigError, Settings, _Section, ranged
 from mcq.study.search_space import SearchSpace, parse_space
 
 __all__ = [

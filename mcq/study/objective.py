@@ -19,9 +19,10 @@ from typing import NamedTuple
 import numpy as np
 import optuna
 
-from mcq.metrics import result_eval_metrics, summary_metrics
-from mcq.settings import Settings, settings_from_dict
-from mcq.signals import allowed, signal_name, signal_number
+from mcq.config.schema import settings_from_dict
+from mcq.core.metrics import result_eval_metrics, summary_metrics
+from mcq.core.settings import Settings
+from mcq.processes.signals import allowed, signal_name, signal_number
 from mcq.study.definition import StudyDefinition, baseline_config
 
 __all__ = ["TrialObjective", "SEEDS_ATTR", "ERROR_ATTR", "Baseline", "latest_baseline", "evaluate_baseline"]
@@ -69,7 +70,7 @@ def trial_settings(cfg: dict, defn: StudyDefinition) -> Settings:
 
 def evaluate(settings: Settings, defn: StudyDefinition, after_seed=None) -> tuple[float, list[SeedResult]]:
     """Train ``settings`` once per seed of the study; ``after_seed(results)`` may raise to stop."""
-    from mcq.training import train
+    from mcq.engines.training import train
 
     metric, results = defn.objective.metric, []
     for seed in defn.seeds:

@@ -14,7 +14,7 @@ import optuna
 from optuna.study import StudyDirection
 from optuna.trial import TrialState
 
-from mcq.settings import ConfigError, Settings
+from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection
 from mcq.study.objective import SEEDS_ATTR, Baseline, latest_baseline
 from mcq.study.storage import open_storage, resolve_url, shown_url, sqlite_path
@@ -130,7 +130,7 @@ def comparison_table(bests: dict[str, StudyResult], defn: StudyDefinition) -> st
 
 
 def comparison_figure(bests: dict[str, StudyResult], defn: StudyDefinition):
-    """A plain Matplotlib figure, as :mod:`mcq.figures` draws: no pyplot, no backend, no global state."""
+    """A plain Matplotlib figure, as :mod:`mcq.plots.run_figures` draws: no pyplot, no backend, no global state."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(13, 5), layout="tight")
@@ -166,7 +166,7 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
     if not settings.tracking.enabled:
         return None
     from mcq.study.tracking import mlflow_name
-    from mcq.tracking import RunTracker, run_tags
+    from mcq.tracking.run_tracker import RunTracker, run_tags
 
     tags = {
         **{k: v for k, v in run_tags(settings, settings.engine).items() if k not in ("modality", "engine")},

@@ -18,7 +18,7 @@ from datetime import datetime
 import optuna
 from optuna.trial import TrialState
 
-from mcq.settings import ConfigError, Settings
+from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
@@ -136,7 +136,7 @@ def run_study(
             if options.evaluate_baseline:
                 echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
                 baseline = evaluate_baseline(study, defn, run_cfg)
-        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (mcq.signals): the sync still runs
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (mcq.processes.signals): the sync still runs
             interrupted = exc
         finally:
             if tracker is not None:

@@ -18,7 +18,8 @@ from typing import Any, Optional
 
 from omegaconf import MISSING, OmegaConf
 
-from mcq.settings import ConfigError, Settings, _Section, ranged, section_from, settings_from_dict
+from mcq.config.schema import section_from, settings_from_dict
+from mcq.core.settings import ConfigError, Settings, _Section, ranged
 
 __all__ = ["Param", "SearchSpace", "parse_space"]
 

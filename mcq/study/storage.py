@@ -23,8 +23,8 @@ import sqlalchemy
 from optuna.exceptions import ExperimentalWarning
 from sqlalchemy.engine import make_url
 
-from mcq.settings import ConfigError
-from mcq.store import mlflow_uri
+from mcq.core.settings import ConfigError
+from mcq.tracking.store import mlflow_uri
 
 __all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
 

@@ -20,11 +20,11 @@ from mlflow.entities import Metric, Param, RunTag
 from mlflow.exceptions import MlflowException
 from optuna.trial import TrialState
 
-from mcq.settings import Settings
-from mcq.store import faults, open_store
+from mcq.core.settings import Settings
 from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition, parent_attr
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
-from mcq.tracking import RunTracker, run_tags
+from mcq.tracking.run_tracker import RunTracker, run_tags
+from mcq.tracking.store import faults, open_store
 
 __all__ = ["mlflow_name", "StudyTracking"]
 

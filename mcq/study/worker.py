@@ -13,8 +13,8 @@ Optuna cannot do it:
   warning and goes on;
 - Ctrl-C or SIGTERM fails the running trial ("interrupted") and queues its parameters again,
   as a stale trial's are, so that a grid loses no point. The signals are held
-  (:func:`mcq.signals.deferred`) through Optuna's loop and taken only while a trial trains
-  (:func:`mcq.signals.allowed`). One that landed in Optuna's bookkeeping left a trial RUNNING
+  (:func:`mcq.processes.signals.deferred`) through Optuna's loop and taken only while a trial trains
+  (:func:`mcq.processes.signals.allowed`). One that landed in Optuna's bookkeeping left a trial RUNNING
   with a heartbeat thread that nothing stopped, so the worker never exited (between the
   thread's start and its ``with``), or a trial failed with no error and no re-run while its
   worker, told only of a finished trial, ran on. One that arrives between two trials is taken
@@ -40,7 +40,7 @@ import optuna
 from optuna.study import MaxTrialsCallback
 from optuna.trial import TrialState
 
-from mcq import signals
+from mcq.processes import signals
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
@@ -178,7 +178,7 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     - ``on_signal``, installed here for the command: SIGINT and SIGTERM are blocked across the
       fork, and the child puts the command's own handlers back before it takes them.
 
-    The compiled kernels are loaded here first (:func:`mcq.cli.warm_up`, a one-episode
+    The compiled kernels are loaded here first (:func:`mcq.commands.run.warm_up`, a one-episode
     untracked run of the study's run config, as the forked launcher does for a sweep), so that
     the workers share them instead of each loading them for its first trial (about 1 CPU s each).
     """
@@ -186,7 +186,7 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
         on_start()
         run_worker(job, 0, echo)
         return []
-    from mcq.cli import warm_up
+    from mcq.commands.run import warm_up
 
     # untracked (MLflow only after the fork), and before on_signal, so that Ctrl-C stops it as it would a run
     warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})

@@ -1,0 +1,1 @@
+"""``python -m mcq.bench``: speed measured, never asserted."""

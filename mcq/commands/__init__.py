@@ -1,0 +1,1 @@
+"""The command-line entry points (python -m mcq, mcq.study, mcq.report) and mcq's Hydra plugins."""

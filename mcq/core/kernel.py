@@ -1,0 +1,253 @@
+"""The fast engine's compiled training loop: arrays and generators in, arrays out.
+
+:func:`run_episodes` is the loop of :func:`mcq.engines.gym_engine.run_gym` fused into one numba
+function. Every piece of arithmetic is the core's own compiled function (dynamics, channels,
+grid, Q-table, update, epsilon, stop rule), called from here, so there is one definition of
+each and the two engines cannot drift apart. The random draws come in the reference's order
+from the two generators passed in: per episode one ``uniform`` of the environment's stream,
+per step one ``random()`` of the agent's and, only when it explores, one ``integers(0, 3)``.
+
+The loop is resumable: it runs from a carried ``(episode, streak, epsilon)`` up to a stop
+episode and returns the carry, so that a caller can take Q-table snapshots and report
+progress between calls. It knows nothing of settings objects, Hydra, MLflow or files.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numba import njit
+
+from mcq.core import channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule
+from mcq.core.channels import channel_values
+from mcq.core.discretizer import grid_index
+from mcq.core.dynamics import reset_position, step
+from mcq.core.exploration import next_epsilon
+from mcq.core.mountain_car import STEP_REWARD
+from mcq.core.q_learning import greedy_action, greedy_lookup, td_target, td_update
+from mcq.core.q_table import N_ACTIONS, table_grow, table_slot
+from mcq.core.stop_rule import next_streak
+
+__all__ = ["REWARD", "run_episodes", "evaluate_greedy", "refresh_cache"]
+
+REWARD = STEP_REWARD
+
+# Two core functions inlined into the loop by numba rather than called: LLVM declines to
+# inline them (loops, branches), and a call costs more than their work. The table lookup's
+# call also costs reference counts on four arrays, as much as the rest of a dense step, and
+# inlined with a constant ``dense`` its other storage's branch drops out. They are the same
+# Python functions, so the same arithmetic. (The grid index is better left a call: inlined,
+# its five array arguments cost reference counts.)
+_table_slot = njit(nogil=True, inline="always")(table_slot.py_func)
+_channel_values = njit(nogil=True, inline="always")(channel_values.py_func)
+
+
+@njit(nogil=True, inline="always")
+def _row(dense, keys, values, visited, count, state, key, q_low, q_high):
+    """Row of ``state`` (inserted when new), growing a sparse table when it is full.
+
+    Returns the row and the table's arrays, which are new ones after a growth.
+    """
+    s = _table_slot(dense, keys, values, visited, count, state, key, q_low, q_high)
+    if s < 0:
+        keys, values = table_grow(keys, values)
+        s = _table_slot(dense, keys, values, visited, count, state, key, q_low, q_high)
+    return s, keys, values
+
+
+@njit(cache=True, nogil=True)
+def run_episodes(env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record):
+    """Train from the carried state until ``stop_episode``, the solve or ``max_episodes``.
+
+    Args:
+        env_rng, agent_rng: ``numpy.random.Generator`` of the environment and the agent.
+        grid: ``(ids, low, bins, edges, scale)``: channel ids and the uniform grid's arrays.
+        table: ``(dense, keys, values, visited, count, key, q_low, q_high)`` of the Q-table.
+        agent: ``(alpha, gamma, goal_reward, epsilon_decay, epsilon_min)``.
+        limits: ``(max_steps, record_every, wins_to_solve, max_episodes, keep_at)``: the streak that
+            stops the loop, and an episode whose trajectory is kept as if it were the last (one
+            after which an evaluation may stop the run; 0 for none).
+        carry: ``(episode, streak, epsilon)`` after the episodes already run.
+        stop_episode: last episode number this call may run.
+        episodes: ``(rewards, lengths, won, epsilons)``, indexed by episode - 1, filled in.
+        record: ``(episode_numbers, episode_rows, x, v, action)`` buffers for this call's
+            kept trajectories; they must hold (kept episodes + 1) * (max_steps + 1) rows.
+
+    Returns:
+        ``(carry, keys, values, n_kept, n_rows)``: the new carry, the table's arrays (new ones
+        when a sparse table grew) and how much of the record buffers was filled.
+    """
+    if table[0]:  # one loop, compiled once per storage
+        return _episodes(True, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record)
+    return _episodes(False, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record)
+
+
+@njit(nogil=True, inline="always")
+def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record):
+    """The loop of :func:`run_episodes`, with the storage ``dense`` a compile-time constant."""
+    ids, low, bins, edges, scale = grid
+    _, keys, values, visited, count, key, q_low, q_high = table
+    alpha, gamma, goal_reward, epsilon_decay, epsilon_min = agent
+    max_steps, record_every, wins_to_solve, max_episodes, keep_at = limits
+    episode, streak, epsilon = carry
+    rewards, lengths, won, epsilons = episodes
+    rec_episode, rec_rows, rec_x, rec_v, rec_action = record
+
+    ch = np.empty(ids.shape[0], dtype=np.float64)
+    n_kept = 0
+    n_rows = 0
+    while episode < stop_episode and episode < max_episodes and streak < wins_to_solve:
+        episode += 1
+        position = reset_position(env_rng)
+        velocity = 0.0
+        ox = np.float32(position)
+        ov = np.float32(velocity)
+        channel_values(ox, ov, ox, ov, ids, ch)
+        state = grid_index(ch, low, bins, edges, scale)
+        s, keys, values = _row(dense, keys, values, visited, count, state, key, q_low, q_high)
+        # Keep every k-th episode and the last one (the final allowed one, or one that
+        # could complete the winning streak); rows are written tentatively at n_rows.
+        periodic = episode % record_every == 0
+        keep = periodic or episode == max_episodes or streak == wins_to_solve - 1 or episode == keep_at
+        row = n_rows
+        total = 0.0
+        steps = 0
+        terminated = False
+        action = 0
+        nxt = state
+        grown = False
+        # The step loop never rebinds the table's arrays (that would cost two reference
+        # count updates per step): a full sparse table leaves it, grows, and re-enters it at the
+        # lookup of the next state that did not fit.
+        while True:
+            while True:
+                if not grown:
+                    if keep:
+                        rec_x[row] = ox
+                        rec_v[row] = ov
+                    if agent_rng.random() < epsilon:
+                        action = agent_rng.integers(0, N_ACTIONS)
+                    else:
+                        action = greedy_action(values, s)
+                    if keep:
+                        rec_action[row] = action
+                        row += 1
+                    position, velocity, terminated = step(position, velocity, action)
+                    px = ox
+                    pv = ov
+                    ox = np.float32(position)
+                    ov = np.float32(velocity)
+                    _channel_values(ox, ov, px, pv, ids, ch)
+                    nxt = grid_index(ch, low, bins, edges, scale)
+                grown = False
+                # Staying in the same cell (most steps on a coarse grid) needs no lookup.
+                s_next = (
+                    s if nxt == state else _table_slot(dense, keys, values, visited, count, nxt, key, q_low, q_high)
+                )
+                if s_next < 0:
+                    break
+                target = td_target(values, s_next, REWARD, terminated, gamma, goal_reward)
+                td_update(values, s, action, target, alpha)
+                state = nxt
+                s = s_next
+                total += REWARD
+                steps += 1
+                if terminated or steps >= max_steps:
+                    break
+            if s_next >= 0:
+                break
+            keys, values = table_grow(keys, values)
+            s = _table_slot(dense, keys, values, visited, count, state, key, q_low, q_high)
+            grown = True
+        i = episode - 1
+        rewards[i] = total
+        lengths[i] = steps
+        won[i] = terminated
+        epsilons[i] = epsilon
+        streak = next_streak(streak, terminated)
+        last = episode == max_episodes or streak >= wins_to_solve or episode == keep_at
+        if periodic or (keep and last):
+            rec_x[row] = ox
+            rec_v[row] = ov
+            rec_action[row] = -1
+            row += 1
+            rec_episode[n_kept] = episode
+            rec_rows[n_kept] = row - n_rows
+            n_kept += 1
+            n_rows = row
+        epsilon = next_epsilon(epsilon, epsilon_decay, epsilon_min)
+    return (episode, streak, epsilon), keys, values, n_kept, n_rows
+
+
+_greedy_lookup = njit(nogil=True, inline="always")(greedy_lookup.py_func)
+
+
+@njit(cache=True, nogil=True)
+def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
+    """Play the table greedily from each start position, learning nothing; fills ``won`` and ``lengths``.
+
+    The greedy evaluation of :mod:`mcq.engines.evaluation`: the episode of :func:`run_episodes` without
+    exploration, update or insertion (:func:`mcq.core.q_learning.greedy_lookup` reads the table only),
+    from ``starts[i]`` with velocity 0, until the goal or ``max_steps``.
+    """
+    if table[0]:  # as in run_episodes: one loop, compiled once per storage
+        _evaluate(True, starts, grid, table, max_steps, won, lengths)
+    else:
+        _evaluate(False, starts, grid, table, max_steps, won, lengths)
+
+
+@njit(nogil=True, inline="always")
+def _evaluate(dense, starts, grid, table, max_steps, won, lengths):
+    """The loop of :func:`evaluate_greedy`, with the storage ``dense`` a compile-time constant."""
+    ids, low, bins, edges, scale = grid
+    _, keys, values, _, _, key, q_low, q_high = table
+    ch = np.empty(ids.shape[0], dtype=np.float64)
+    for i in range(starts.shape[0]):
+        position = starts[i]
+        velocity = 0.0
+        ox = np.float32(position)
+        ov = np.float32(velocity)
+        _channel_values(ox, ov, ox, ov, ids, ch)
+        state = grid_index(ch, low, bins, edges, scale)
+        steps = 0
+        terminated = False
+        while True:
+            action = _greedy_lookup(dense, keys, values, state, key, q_low, q_high)
+            position, velocity, terminated = step(position, velocity, action)
+            px = ox
+            pv = ov
+            ox = np.float32(position)
+            ov = np.float32(velocity)
+            _channel_values(ox, ov, px, pv, ids, ch)
+            state = grid_index(ch, low, bins, edges, scale)
+            steps += 1
+            if terminated or steps >= max_steps:
+                break
+        won[i] = terminated
+        lengths[i] = steps
+
+
+_COMPILED_IN = (channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule)
+
+
+def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:
+    """Drop the kernel's on-disk cache when a core module compiled into it is newer.
+
+    numba checks only the cached function's own file (its documented cache limitation), so
+    an edited ``td_update`` would otherwise keep running in the cached kernel while the gym
+    engine ran the new one. Returns whether the cache was dropped. Runs at import.
+    """
+    try:
+        index = dispatcher._cache._cache_file._index_path  # numba internals; absent: do nothing
+        built = os.stat(index).st_mtime
+    except (AttributeError, OSError):
+        return False
+    if max(os.stat(m.__file__).st_mtime for m in modules) <= built:
+        return False
+    dispatcher._cache.flush()
+    return True
+
+
+refresh_cache()
+refresh_cache(evaluate_greedy)

@@ -1,0 +1,339 @@
+"""MLflow logging of one run: the one lifecycle of every run mcq creates.
+
+:class:`RunTracker` owns a run from its creation to its end status, for training runs,
+reports and a study's parent and comparison runs alike. It talks to MLflow through
+``MlflowClient`` (no global active run), so that many runs, a Hydra multirun or a study's
+nested trials can log from one process without stepping on each other. The store is opened
+through :func:`mcq.tracking.store.open_store` (one-line faults, safe creation, orphans ended).
+
+A run is created together with its params in one step that signals cannot cut, and always
+ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
+``mcq.signal``), FAILED on any other exception (tag ``error``), with what was logged before
+kept. The end, too, is held against a second signal. Only a process killed outright
+(SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
+``python -m mcq`` has its one run tracked by a forked child, and a sweep's runs by the
+trackers of a forked tracking server (:mod:`mcq.tracking.tracking_process`): the same class, in
+processes that imported MLflow while the command composed and trained, which also end a run
+KILLED when the process it came from alone is killed outright.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import mcq
+from mcq.core.metrics import result_eval_metrics, summary_metrics, window_stats
+from mcq.core.result import RunResult
+from mcq.core.settings import Settings, TrackingSettings, flatten
+from mcq.processes.signals import deferred, signal_name, signal_number
+from mcq.tracking.artifacts import write_episodes, write_evaluation, write_q_table, write_trajectories
+from mcq.tracking.store import StoreError, artifact_root, faults, open_store, process_tags
+
+__all__ = [
+    "RunTracker",
+    "RunRecord",
+    "result_record",
+    "run_outcome",
+    "run_name",
+    "run_tags",
+    "artifact_root",
+    "git_commit",
+]
+
+
+def run_name(s: Settings) -> str:
+    """Short, deterministic run name leading with what tells runs apart: seed, modality, then
+    only the learning parameters that differ from their defaults (``s3-fm3``, ``s0-fm0-b25-a0.2``).
+
+    The MLflow UI cuts names at about 25 characters, so the seed goes first; every parameter
+    is in the run's params anyway.
+    """
+    from mcq.core.settings import AgentSettings, DiscretizerSettings
+
+    def bins(b) -> str:  # one int for every channel, or one per channel
+        b = (b,) if isinstance(b, int) else tuple(b)
+        return str(b[0]) if len(set(b)) == 1 else "x".join(map(str, b))
+
+    a, d = s.agent, AgentSettings()
+    parts = [f"s{s.run.seed}", s.modality.label]
+    if bins(s.discretizer.bins) != bins(DiscretizerSettings().bins):
+        parts.append(f"b{bins(s.discretizer.bins)}")
+    for code, key in (
+        ("a", "alpha"),
+        ("g", "gamma"),
+        ("e", "epsilon"),
+        ("d", "epsilon_decay"),
+        ("emin", "epsilon_min"),
+    ):
+        if getattr(a, key) != getattr(d, key):
+            parts.append(f"{code}{getattr(a, key):g}")
+    if tuple(a.q_init) != tuple(d.q_init):
+        parts.append("q" + "~".join(f"{q:g}" for q in a.q_init))
+    return "-".join(parts)
+
+
+_GIT: list[str | None] = []
+
+
+def git_commit() -> str | None:
+    """Commit of the checkout mcq runs from, when it is one (asked once per process)."""
+    if not _GIT:
+        try:
+            out = subprocess.run(
+                ["git", "rev-parse", "HEAD"], cwd=Path(mcq.__file__).parent, capture_output=True, text=True, timeout=5
+            )
+            _GIT.append(out.stdout.strip() if out.returncode == 0 else None)
+        except (OSError, subprocess.SubprocessError):
+            _GIT.append(None)
+    return _GIT[0]
+
+
+def run_tags(s: Settings, engine: str) -> dict[str, str]:
+    tags = {**dict(s.tracking.tags), "modality": s.modality.label, "engine": engine, "mcq.version": mcq.__version__}
+    commit = git_commit()
+    if commit:
+        tags["mlflow.source.git.commit"] = commit
+        tags["git_commit"] = commit
+    return tags
+
+
+_EXPERIMENTS: dict[tuple[str, str], str] = {}
+
+
+def experiment_id(client, name: str, uri: str) -> str:
+    """Id of experiment ``name``, created with its kind and description (``mcq.tracking.experiment_notes``),
+    which an existing experiment gets too where it lacks them (a note edited in the UI is kept).
+
+    Asked once per store and process: a sweep's jobs all log to one experiment, and an
+    experiment's id never changes (MLflow keeps a deleted one's id and refuses its name).
+    """
+    if (uri, name) not in _EXPERIMENTS:
+        _EXPERIMENTS[uri, name] = _experiment_id(client, name, uri)
+    return _EXPERIMENTS[uri, name]
+
+
+def _experiment_id(client, name: str, uri: str) -> str:
+    from mlflow.exceptions import MlflowException
+
+    from mcq.tracking.experiment_notes import experiment_tags
+
+    tags = experiment_tags(name)
+    exp = client.get_experiment_by_name(name)
+    if exp is None:
+        try:
+            return client.create_experiment(name, artifact_location=artifact_root(uri), tags=tags)
+        except MlflowException:  # created meanwhile by a parallel worker
+            exp = client.get_experiment_by_name(name)
+    for key, value in tags.items():
+        if key not in exp.tags:
+            client.set_experiment_tag(exp.experiment_id, key, value)
+    return exp.experiment_id
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What a finished training run logs, apart from its artifact files: built without MLflow,
+    so that a process that has not imported it (:mod:`mcq.tracking.tracking_process`) can build it."""
+
+    summary: dict[str, float]
+    metrics: list[tuple[str, float, int, int]]
+    """(key, value, timestamp in ms, step): the summary, then the series."""
+    tags: dict[str, str]
+
+
+def result_record(result: RunResult, wall_seconds: float, folder: Path, figures: bool) -> RunRecord:
+    """The summary metrics and series of ``result``; its arrays, config and figures written into ``folder``."""
+    s = result.settings
+    summary = summary_metrics(result.rewards, result.lengths, result.won, s.run.wins_to_solve)
+    summary.update(
+        wall_seconds=wall_seconds,
+        steps_per_second=result.steps_total / result.train_seconds if result.train_seconds > 0 else 0.0,
+        states_visited=result.states_visited,
+        q_table_bytes=result.q_table_bytes,
+    )
+    eval_summary, eval_series = result_eval_metrics(result)  # greedy evaluation: scalars and series
+    summary.update(eval_summary)
+    ts = int(time.time() * 1000)
+    metrics = [(k, float(v), ts, 0) for k, v in summary.items()]
+    k = s.tracking.series_every
+    episodes = np.arange(1, result.episodes + 1)
+    series = {"episode_reward": (episodes, result.rewards, 1), "epsilon": (episodes, result.epsilons, 1)}
+    steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
+    for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
+        series[name] = (steps, vals, s.run.stats_every)
+    for name, (steps, vals) in eval_series.items():
+        series[name] = (steps, vals, s.eval.every)
+    for name, (steps, vals, period) in series.items():
+        # A series with a point every ``period`` episodes keeps every (k // period)-th: each
+        # about every k-th episode, and in step with the others when k is a multiple of period.
+        m = max(1, k // period)
+        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps[m - 1 :: m], vals[m - 1 :: m])]
+
+    import yaml
+
+    (folder / "config.yaml").write_text(yaml.safe_dump(s.to_dict(), sort_keys=False))
+    write_episodes(result, folder / "episodes.npz")
+    write_q_table(result, folder / "q_table.npz")
+    write_trajectories(result, folder / "trajectories.npz")
+    write_evaluation(result, folder / "eval.npz")
+
+    from mcq.config.memory import figures_fit
+
+    tags = {}
+    if figures and not figures_fit(s):
+        # The x-v projection of a grid this fine cannot be held; the run itself is whole.
+        tags["mcq.figures_skipped"] = "the Q-table projection does not fit in memory"
+    elif figures:
+        from mcq.commands.gc_pause import held
+
+        with held():  # matplotlib's import: long-lived objects (mcq.commands.gc_pause)
+            from mcq.plots.run_figures import save_run_figures
+
+        (folder / "figures").mkdir()
+        save_run_figures(result, folder / "figures")
+    return RunRecord(summary, metrics, tags)
+
+
+def run_outcome(exc_type, exc) -> tuple[str, tuple[str, str] | None]:
+    """The end status a block's outcome means, and the tag that says why (none when FINISHED)."""
+    if exc_type is None:
+        return "FINISHED", None
+    if issubclass(exc_type, KeyboardInterrupt):
+        return "KILLED", ("mcq.signal", signal_name(signal_number(exc)))
+    return "FAILED", ("error", f"{exc_type.__name__}: {exc}"[:5000])
+
+
+class RunTracker:
+    """Context manager around one MLflow run; ``log_result`` logs everything of a result.
+
+    On Ctrl-C or SIGTERM the exception that leaves the block carries the ids of the runs it
+    ended as KILLED in ``killed_runs``, so that a command says so only when it is true.
+    """
+
+    def __init__(
+        self,
+        tracking: TrackingSettings,
+        name: str,
+        params: dict,
+        tags: dict[str, str],
+        parent_run_id: str | None = None,
+        figures: bool = True,
+        start_time: int | None = None,
+    ):
+        """``start_time`` (ms since the epoch): when the run began, if not now (a forked tracker's)."""
+        from mlflow.entities import Param
+
+        self.uri = tracking.uri
+        self.figures = figures
+        self.run_id: str | None = None
+        self.client = open_store(tracking.uri)
+        tags = {**process_tags(), **tags}  # a caller's own (a forked tracker's) name the command's process
+        if parent_run_id:
+            tags = {**tags, "mlflow.parentRunId": parent_run_id}
+        with faults(self.uri):
+            exp = experiment_id(self.client, tracking.experiment, tracking.uri)
+            try:
+                with deferred():  # a run never exists without its params
+                    self.run = self.client.create_run(exp, run_name=name, tags=tags, start_time=start_time)
+                    self.run_id = self.run.info.run_id
+                    # One call: MlflowClient.log_batch splits a list into the store's limits itself.
+                    items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
+                    with faults(self.uri, self.run_id):  # the line names the run that now exists
+                        self.client.log_batch(self.run_id, params=items)
+            except BaseException as exc:
+                if self.run_id is not None:
+                    self._end(type(exc), exc)
+                raise
+
+    @property
+    def experiment_id(self) -> str:
+        return self.run.info.experiment_id
+
+    def __enter__(self) -> RunTracker:
+        return self
+
+    def check(self) -> None:
+        """Nothing to check between calls here: each call raises its store's fault itself
+        (a :class:`mcq.tracking.tracking_process.ForkedRunTracker` learns of one in between)."""
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        self._end(exc_type, exc)
+        return False
+
+    def _end(self, exc_type, exc) -> None:
+        status, tag = run_outcome(exc_type, exc)
+        if self.end(status, tag, store_failed=isinstance(exc, StoreError)) and status == "KILLED":
+            exc.killed_runs = [*getattr(exc, "killed_runs", []), self.run_id]
+
+    def end(self, status: str, tag: tuple[str, str] | None = None, store_failed: bool = False) -> bool:
+        """End the run with ``status`` (and ``tag``), however the store fares; whether it was ended.
+
+        FINISHED that the store refuses raises its one line, which names the run left RUNNING;
+        any other status is the end of a block that failed already, so the store's own failure
+        is swallowed (the next open ends the run) and a store that failed gets one call, not two.
+        """
+        with deferred():
+            if status == "FINISHED":
+                with faults(self.uri, self.run_id):
+                    self.client.set_terminated(self.run_id, status="FINISHED")
+                return True
+            try:
+                if tag is not None and not store_failed:
+                    self.client.set_tag(self.run_id, *tag)
+                self.client.set_terminated(self.run_id, status=status)
+            except Exception:
+                return False
+            return True
+
+    def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
+        ts = int(time.time() * 1000)
+        self._log([(k, float(v), ts, step) for k, v in metrics.items()])
+
+    def _log(self, metrics: list[tuple[str, float, int, int]]) -> None:
+        from mlflow.entities import Metric
+
+        with faults(self.uri, self.run_id):  # one call, split into the store's limits by MLflow
+            self.client.log_batch(self.run_id, metrics=[Metric(*m) for m in metrics])
+
+    def set_tags(self, tags: dict[str, str]) -> None:
+        from mlflow.entities import RunTag
+
+        with faults(self.uri, self.run_id):
+            self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+
+    def log_artifacts(self, local_dir: str | Path, artifact_path: str | None = None) -> None:
+        """The files of ``local_dir``, through the run's artifact repository (MLflow's own, for
+        the artifact URI the run was created with). ``MlflowClient.log_artifacts`` reads the
+        whole run back from the store (its params, tags and metrics) only to learn that URI:
+        about 15 ms of the 50 ms a short run's tracking costs."""
+        from mlflow.store.artifact.artifact_repository_registry import get_artifact_repository
+
+        with faults(self.uri, self.run_id):
+            repo = get_artifact_repository(self.run.info.artifact_uri, tracking_uri=self.uri)
+            repo.log_artifacts(str(local_dir), artifact_path)
+
+    def log_record(self, record: RunRecord, folder: str | Path) -> None:
+        """A run's metrics and tags, and the files of ``folder`` (its artifacts, in one call)."""
+        self._log(record.metrics)
+        if record.tags:
+            self.set_tags(record.tags)
+        self.log_artifacts(folder)
+
+    def log_result(self, result: RunResult, wall_seconds: float) -> dict[str, float]:
+        """Summary metrics, series, arrays and figures of a finished training run; returns the summary."""
+        with tempfile.TemporaryDirectory() as tmp:  # written into one folder, logged in one call
+            record = result_record(result, wall_seconds, Path(tmp), self.figures)
+            self.log_record(record, tmp)
+        return record.summary
+
+
+def _param_value(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return str(v)

@@ -1,0 +1,327 @@
+"""A run is never left RUNNING: real ``python -m mcq`` processes, real signals, real SQLite stores.
+
+The signal tests send the signal to the process group, as a terminal's Ctrl-C or a job
+scheduler's SIGTERM does, and time the process's end from the moment it was sent.
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+from lifecycle_support import (
+    LONG_RUN,
+    catches_sigterm,
+    copy_store,
+    metric_count,
+    runs,
+    session_processes,
+    signal_and_wait,
+    start,
+    stop,
+    wait_for,
+)
+from mlflow.tracking import MlflowClient
+
+from mcq.commands.run import main as mcq_main
+from mcq.core.settings import TrackingSettings
+from mcq.processes.signals import Terminated, allowed, deferred, run_interruptibly
+from mcq.tracking.run_tracker import RunTracker
+from mcq.tracking.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
+
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+@pytest.fixture
+def template(mlflow_template):
+    return mlflow_template
+
+
+def _assert_clean(err: str) -> None:
+    assert "Traceback" not in err and "SystemError" not in err, err
+
+
+# --- in-process: the pieces --------------------------------------------------------------
+
+
+def test_a_signal_inside_deferred_is_delivered_at_its_end():
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            reached.append("after the signal")
+    assert reached == ["after the signal"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_allowed_takes_signals_inside_deferred_then_holds_them_again():
+    reached = []
+    with pytest.raises(KeyboardInterrupt):  # one held so far is raised as the allowed block starts
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            reached.append("held")
+            with allowed():
+                reached.append("not reached")
+    assert reached == ["held"]
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            with pytest.raises(KeyboardInterrupt):  # at once, inside the block
+                with allowed():
+                    signal.raise_signal(signal.SIGINT)
+                    reached.append("not reached")
+            signal.raise_signal(signal.SIGINT)  # held again after it: delivered as deferred ends
+            reached.append("held again")
+    assert reached == ["held", "held again"]
+    with allowed():  # outside a deferred block: nothing changes
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_signal_that_lands_in_a_finalizer_is_raised_again_in_the_code_that_was_running():
+    import weakref
+
+    from mcq.processes.signals import install
+
+    install()
+
+    class Obj:
+        pass
+
+    fired = []
+
+    def finalizer(ref):  # as SQLAlchemy's weakref callbacks during garbage collection
+        if not fired:
+            fired.append(1)
+            signal.raise_signal(signal.SIGINT)  # Python can only drop an exception raised here
+
+    objs = [Obj() for _ in range(3)]
+    refs = [weakref.ref(o, finalizer) for o in objs]
+    with pytest.raises(KeyboardInterrupt):
+        del objs
+        for _ in range(200):
+            time.sleep(0.01)
+    assert fired and len(refs) == 3
+
+
+def test_a_worker_stops_at_its_next_chunk_when_the_main_thread_is_interrupted():
+    chunks = []
+
+    def work(cancelled):
+        while not cancelled():
+            chunks.append(1)
+            if len(chunks) == 3:
+                signal.raise_signal(signal.SIGINT)  # handled in the main thread, not here
+            time.sleep(0.01)
+        return "stopped"
+
+    with pytest.raises(KeyboardInterrupt):
+        run_interruptibly(work)
+    seen = len(chunks)
+    assert seen >= 3
+    time.sleep(0.05)
+    assert len(chunks) == seen  # the worker has stopped
+
+
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
+def test_sigterm_ends_a_tracked_run_as_killed(tmp_path, template):
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    with pytest.raises(Terminated) as info:
+        with RunTracker(TrackingSettings(uri=uri), "x", {"a": 1}, {}) as tracker:
+            raise Terminated()
+    run = MlflowClient(uri).get_run(tracker.run_id)
+    assert run.info.status == "KILLED" and run.data.tags["mcq.signal"] == "SIGTERM"
+    assert run.data.params["a"] == "1" and info.value.killed_runs == [tracker.run_id]
+    assert run.data.tags[HOST_TAG] == process_tags()[HOST_TAG] and run.data.tags[PID_TAG].isdigit()
+
+
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
+def test_ctrl_c_while_a_run_is_created_ends_it_killed_with_all_its_params(tmp_path, template):
+    class Interrupting:
+        def __str__(self):
+            signal.raise_signal(signal.SIGINT)  # Ctrl-C just after the run exists
+            return "late"
+
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    params = {"a": 1, "b": Interrupting(), "c": 3}
+    with pytest.raises(KeyboardInterrupt) as info:
+        RunTracker(TrackingSettings(uri=uri), "x", params, {})
+    [run_id] = info.value.killed_runs
+    run = MlflowClient(uri).get_run(run_id)
+    assert run.info.status == "KILLED" and run.data.params == {"a": "1", "b": "late", "c": "3"}
+
+
+@pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker
+def test_a_run_of_a_dead_process_is_marked_killed_and_a_live_one_kept(tmp_path, template):
+    uri = f"sqlite:///{copy_store(template, tmp_path)}"
+    client = open_store(uri)
+    exp = client.create_experiment("e")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    host = process_tags()[HOST_TAG]
+    orphan = client.create_run(exp, tags={HOST_TAG: host, PID_TAG: dead.stdout.strip()}).info.run_id
+    alive = client.create_run(exp, tags=process_tags()).info.run_id
+    elsewhere = client.create_run(exp, tags={HOST_TAG: "another-host", PID_TAG: dead.stdout.strip()}).info.run_id
+    assert end_orphans(client) == [orphan]
+    got = {r: client.get_run(r) for r in (orphan, alive, elsewhere)}
+    assert (
+        got[orphan].info.status == "KILLED"
+        and "ended without ending this run" in (got[orphan].data.tags[KILLED_REASON_TAG])
+    )
+    assert got[alive].info.status == "RUNNING" and got[elsewhere].info.status == "RUNNING"
+
+
+# --- real processes, real signals -----------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_ctrl_c_mid_training_in_a_multirun_kills_that_job_and_keeps_the_finished_one(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, "-m", *LONG_RUN, "run.max_episodes=5,3000000")
+    try:  # the two jobs run side by side, on two workers: either may start first
+        wait_for(lambda: sorted(s for _, s in runs(db)) == ["FINISHED", "RUNNING"], proc=proc)
+        time.sleep(1.5)  # well into the kernel's chunks
+        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    assert sorted(s for _, s in runs(db)) == ["FINISHED", "KILLED"]
+    killed = next(r for r, s in runs(db) if s == "KILLED")
+    assert f"interrupted by SIGINT; run {killed} marked KILLED in MLflow" in err
+
+
+@pytest.mark.slow
+def test_sigterm_mid_training_kills_the_run_with_exit_143(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        time.sleep(1.5)
+        seconds, _, err = signal_and_wait(proc, signal.SIGTERM)
+    finally:
+        stop(proc)
+    assert proc.returncode == 143, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    [(run_id, status)] = runs(db)
+    assert status == "KILLED" and f"interrupted by SIGTERM; run {run_id} marked KILLED" in err
+    assert MlflowClient(f"sqlite:///{db}").get_run(run_id).data.tags["mcq.signal"] == "SIGTERM"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_start_up_exits_cleanly_and_leaves_no_run(tmp_path, template, signum):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    wait_for(lambda: catches_sigterm(proc.pid), poll=0.005)  # the first thing mcq does, before its imports
+    seconds, _, err = signal_and_wait(proc, signum)
+    assert proc.returncode == SIGNAL_EXIT[signum], err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    assert "marked KILLED" not in err and "no run was in progress" in err
+    assert all(status != "RUNNING" for _, status in runs(db))
+    wait_for(lambda: session_processes(proc.pid) == [], timeout=10)  # its tracking child ended with it
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_artifacts_are_logged_kills_the_run(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    # Short training, then the summary metrics, the npz files and four figures.
+    proc = start(tmp_path, "modality=fm3", "discretizer.bins=25", "run.max_episodes=3000", "run.wins_to_solve=10000")
+    try:
+        wait_for(lambda: metric_count(db, "steps_total"), proc=proc, poll=0.01)
+        seconds, out, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    [(run_id, status)] = runs(db)
+    _assert_clean(err)
+    assert seconds < 2, seconds
+    if proc.returncode == 0:  # the signal came after the run had ended: it stays FINISHED
+        assert status == "FINISHED", (out, err)
+        pytest.skip("the run ended before the signal")
+    assert proc.returncode == 130 and status == "KILLED", err
+    assert f"run {run_id} marked KILLED" in err
+
+
+@pytest.mark.slow
+def test_sigkill_leaves_running_until_the_next_command_marks_it_killed(tmp_path, template, monkeypatch, capsys):
+    db = copy_store(template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        signal_and_wait(proc, signal.SIGKILL)
+    finally:
+        stop(proc)
+    [(orphan, status)] = runs(db)
+    assert status == "RUNNING"  # nothing could end it
+    # The next command, run in this process (what it does on the store is the point, not its process)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert mcq_main(["run.max_episodes=5", "tracking.figures=false"]) == 0, capsys.readouterr().err
+    statuses = dict(runs(db))
+    assert statuses[orphan] == "KILLED" and list(statuses.values()).count("FINISHED") == 1
+    reason = MlflowClient(f"sqlite:///{db}").get_run(orphan).data.tags[KILLED_REASON_TAG]
+    assert f"process {proc.pid} " in reason and "SIGKILL" in reason
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_logged(tmp_path):
+    proc = start(tmp_path, "run.max_episodes=5", "tracking.figures=false")
+    try:
+        line = proc.stderr.readline()
+        while line and "creating the MLflow store" not in line:
+            line = proc.stderr.readline()
+        assert line, proc.communicate()
+        time.sleep(0.2)  # inside MLflow's schema migrations (about 1 s since the store is built unsynced)
+        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130, err
+    assert seconds < 2, seconds
+    _assert_clean(err)
+    assert not (tmp_path / "mlflow.db").exists() and not list(tmp_path.glob(".mlflow.db.creating-*"))
+
+    procs = [start(tmp_path, "run.max_episodes=5", "tracking.figures=false", f"run.seed={seed}") for seed in (0, 1)]
+    try:
+        outs = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            stop(p)
+    assert [p.returncode for p in procs] == [0, 0], outs
+    # whole in its one file once no command uses it (in WAL mode, the last connection's close folds the log in)
+    assert not list(tmp_path.glob("mlflow.db-*")), list(tmp_path.iterdir())
+    assert [s for _, s in runs(tmp_path / "mlflow.db")] == ["FINISHED", "FINISHED"]
+    said = [err for _, err in outs if "mcq: creating the MLflow store mlflow.db" in err]
+    assert len(said) == 1, outs  # the one that created it says so; the other waited for it
+    assert _journal_mode(tmp_path / "mlflow.db") == "delete"  # at rest (WAL while commands write)
+    shutil.copyfile(tmp_path / "mlflow.db", tmp_path / "copy.db")
+    assert len(runs(tmp_path / "copy.db")) == 2
+
+
+def _journal_mode(db) -> str:
+    conn = sqlite3.connect(db)
+    try:
+        return conn.execute("PRAGMA journal_mode").fetchone()[0]
+    finally:
+        conn.close()
+
+
+def test_a_store_is_in_wal_mode_while_it_is_written_and_back_at_rest_after(tmp_path, template):
+    db = copy_store(template, tmp_path)
+    conn = sqlite3.connect(db)
+    conn.execute("PRAGMA journal_mode=DELETE")
+    conn.close()
+    assert _journal_mode(db) == "delete"
+    uri = f"sqlite:///{db}"
+    with RunTracker(TrackingSettings(uri=uri), "wal", {}, {}) as tracker:
+        tracker.log_metrics({"m": 1.0})
+    assert _journal_mode(db) == "wal"  # a sweep's workers commit into one file at once
+    from mcq.tracking.store import release
+
+    release()  # what every mcq process does as it ends
+    assert not list(tmp_path.glob("*.db-wal")) and _journal_mode(db) == "delete"
+    assert [s for _, s in runs(db)] == ["FINISHED"]

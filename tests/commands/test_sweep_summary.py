@@ -1,0 +1,33 @@
+"""A multirun's one closing summary, from Hydra's callback, in a real process."""
+
+import pytest
+from lifecycle_support import command, copy_store
+
+from mcq.commands.sweep_summary import summarize
+from mcq.tracking.experiment_notes import runs_link
+
+
+def test_summary_groups_by_the_keys_that_vary_and_counts_statuses():
+    records = [
+        {"status": "FINISHED", "solved": True, "episodes_to_solve": e, "run_id": "r", "tracking_uri": "sqlite:///m.db"}
+        | {"experiment_id": "1", "overrides": [f"run.seed={s}", f"discretizer.bins={b}", "tracking.figures=false"]}
+        for s, b, e in ((0, 10, 300), (1, 10, 500), (0, 20, 900))
+    ] + [{"status": "FAILED", "overrides": ["run.seed=1", "discretizer.bins=20", "tracking.figures=false"]}]
+    lines = summarize(records, 3.0)
+    assert lines[0] == "mcq: sweep of 4 jobs in 3.0 s: 3 FINISHED, 1 FAILED, 0 KILLED"
+    assert lines[1] == "mcq:   discretizer.bins=10: 2/2 solved, median 400 episodes to solve (of the solved)"
+    assert lines[2] == "mcq:   discretizer.bins=20: 1/2 solved, median 900 episodes to solve (of the solved)"
+    assert lines[3] == "mcq: open the UI with: mlflow ui --backend-store-uri sqlite:///m.db"
+    assert lines[4] == f"mcq: then the runs: {runs_link('1')}" and len(lines) == 5
+
+
+@pytest.mark.slow
+def test_multirun_prints_one_summary_and_the_ui_command_once(tmp_path, mlflow_template):
+    copy_store(mlflow_template, tmp_path)  # the default store, ready
+    sweep = ("run.seed=0,1", "discretizer.bins=10,20", "run.max_episodes=600", "tracking.figures=false")
+    p = command(tmp_path, "-m", *sweep)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.count("open the UI with") == 1 and p.stdout.count(runs_link("1")) == 1
+    assert "mcq: sweep of 4 jobs in " in p.stdout and "4 FINISHED, 0 FAILED, 0 KILLED" in p.stdout
+    assert "mcq:   discretizer.bins=10: " in p.stdout and "mcq:   discretizer.bins=20: " in p.stdout
+    assert "mcq: fm0 [discretizer.bins=20] seed 1: " in p.stdout  # the per-run line names what varies
