@@ -17,9 +17,8 @@ defaults:
   # groups instead of twice per job (mcq/commands/hydra_plugins, installed as hydra_plugins.mcq_sweeper)
   - override hydra/sweeper: cached
   # A sweep's jobs on every core: workers forked from the launching process once it has loaded
-  # the kernel and composed, which inherit both; their runs are logged by the command's tracking
-  # server (mcq/commands/hydra_plugins/forked_launcher.py, mcq/tracking_process.py;
-  # hydra/launcher=basic runs them one after the other)
+  # the kernel and composed, which inherit both; each logs its own runs
+  # (mcq/commands/hydra_plugins/forked_launcher.py; hydra/launcher=basic runs them one after the other)
   - override hydra/launcher: forked
 
 hydra:

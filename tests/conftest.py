@@ -11,6 +11,8 @@ import pytest
 from mcq.commands.run import CONF_DIR
 from mcq.config.check import compose_config
 
+pytest_plugins = ["postgres_support"]  # the postgres_url fixture
+
 
 @pytest.fixture(scope="session")
 def mlflow_template(tmp_path_factory):
@@ -107,7 +109,7 @@ LONGEST_FIRST = (
     "tests/commands/test_cli.py::test_ctrl_c_ends_the_run_as_killed",
     "tests/bench/test_bench.py::test_quick_benchmark",
     "tests/tracking/test_store_faults.py::test_an_unwritable_folder",
-    "tests/tracking/test_tracking_process.py::test_a_command_logs_what_a_run_in_process_logs",
+    "tests/tracking/test_tracked_run.py::test_a_command_logs_what_a_run_in_process_logs",
     "tests/commands/test_cli.py::test_fm3_run_from_the_command_line",
     "tests/study/test_study.py::test_a_failing_trial_is_recorded",
 )

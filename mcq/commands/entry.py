@@ -50,8 +50,6 @@ class App:
     """Registers the command's own schema in Hydra's ConfigStore (the run's is always there)."""
     one_job: str = "this command runs one job"
     """Why ``-m`` and sweep values are refused (a command without :attr:`multirun`)."""
-    at_end: Callable[[], None] | None = None
-    """Run as the command ends, however it ends (its helper processes waited for)."""
 
 
 OPTION_NOTES: dict[str, dict[str, str]] = {}
@@ -119,8 +117,6 @@ def run(app: App, argv: list[str] | None = None) -> int:
         from mcq.tracking.store import release
 
         with signals.deferred():
-            if app.at_end is not None:
-                app.at_end()
             release()  # also when the command ends by a signal, which skips the exit handlers
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -10,7 +11,19 @@ from mcq.core.mountain_car import STEP_REWARD
 from mcq.core.q_table import QTableData
 from mcq.core.settings import Settings
 
-__all__ = ["Trajectories", "Evaluation", "RunResult"]
+__all__ = ["Progress", "Trajectories", "Evaluation", "RunResult"]
+
+
+class Progress(NamedTuple):
+    """What an engine reports while it trains: the episodes done, and their series so far.
+
+    The arrays are views of the run's own buffers (``rewards[i]`` is episode ``i + 1``), valid
+    until the engine goes on: a caller that keeps them copies them.
+    """
+
+    episode: int
+    rewards: np.ndarray
+    epsilons: np.ndarray
 
 
 @dataclass

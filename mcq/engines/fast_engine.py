@@ -5,9 +5,7 @@ calls :func:`mcq.core.kernel.run_episodes` in resumable chunks of episodes, and 
 :class:`~mcq.core.result.RunResult` as :func:`mcq.engines.gym_engine.run_gym`. A chunk ends at every
 snapshot episode (the table is copied between calls) and after at most
 :data:`CHUNK_STEPS` steps; a call costs tens of microseconds, so chunking costs no measurable
-throughput. The chunks run on a worker thread (:func:`mcq.processes.signals.run_interruptibly`), so
-that Ctrl-C and SIGTERM are taken at once, even while the kernel compiles, and the worker
-stops at the next chunk's end.
+throughput. ``progress`` is called between chunks; a caller stops the run by raising there.
 """
 
 from __future__ import annotations
@@ -20,12 +18,11 @@ import numpy as np
 from mcq.core.channels import channel_ids
 from mcq.core.kernel import evaluate_greedy, run_episodes
 from mcq.core.q_table import QTable
-from mcq.core.result import RunResult, Trajectories
+from mcq.core.result import Progress, RunResult, Trajectories
 from mcq.core.seeding import agent_rng, env_rng, q_init_key
 from mcq.core.settings import Settings
 from mcq.engines.compile_notice import compile_notice
 from mcq.engines.evaluation import NEVER, EvalSchedule, start_positions
-from mcq.processes.signals import run_interruptibly
 
 __all__ = ["CHUNK_STEPS", "run_fast"]
 
@@ -34,8 +31,8 @@ CHUNK_STEPS = 200_000
 and the progress bar moves."""
 
 
-def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Train one agent in the compiled kernel; ``progress(episode)`` is called between chunks."""
+def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = None) -> RunResult:
+    """Train one agent in the compiled kernel; ``progress(Progress)`` is called between chunks."""
     s_run, s_agent = settings.run, settings.agent
     grid = settings.grid()
     table = QTable(grid.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)
@@ -92,7 +89,7 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
         ep, rw, x, v, a = record
         return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
 
-    def chunks(cancelled):
+    def chunks():
         nonlocal stop_streak
         carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
         with compile_notice(run_episodes):
@@ -102,11 +99,11 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
                 starts[:0], grid_args, table_args(), np.int64(max_steps), np.zeros(0, bool), np.zeros(0, int)
             )
         if progress is not None:
-            progress(0)  # the bar starts with training, not after its first chunk
+            progress(Progress(0, episodes[0][:0], episodes[3][:0]))  # the bar starts with training
         started = time.perf_counter()
         pending = iter(stops)
         stop = next(pending)
-        while not cancelled():
+        while True:
             # A call ends at ``stop``, or earlier when the streak first reaches wins_to_solve.
             maybe_eval_stop = schedule.could_stop_at(stop)
             carry, part = call(carry, stop, stop if maybe_eval_stop else 0)
@@ -122,8 +119,8 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
             if maybe_eval_stop and episode == stop and not (stop % every == 0 or first_solve or last or schedule.stop):
                 part = _drop_last(part)  # the tentative keep was not the last episode
             parts.append(part)
-            if progress is not None and not cancelled():
-                progress(episode)
+            if progress is not None:
+                progress(Progress(episode, episodes[0][:episode], episodes[3][:episode]))
             if last or schedule.stop:
                 break
             if episode == stop:
@@ -132,7 +129,7 @@ def run_fast(settings: Settings, progress: Callable[[int], None] | None = None) 
 
     snapshots = {}
     parts = []
-    carry, seconds = run_interruptibly(chunks)
+    carry, seconds = chunks()
     n = int(carry[0])
     rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
     trajectories = Trajectories(

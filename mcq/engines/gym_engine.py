@@ -20,7 +20,7 @@ from mcq.core.discretizer import grid_index
 from mcq.core.exploration import next_epsilon
 from mcq.core.q_learning import greedy_action, greedy_lookup, td_target, td_update
 from mcq.core.q_table import N_ACTIONS, QTable
-from mcq.core.result import RunResult, Trajectories
+from mcq.core.result import Progress, RunResult, Trajectories
 from mcq.core.seeding import agent_rng, q_init_key
 from mcq.core.settings import Settings
 from mcq.core.stop_rule import next_streak
@@ -30,8 +30,8 @@ from mcq.engines.greedy_rollout import feedback_env, play_greedy
 __all__ = ["run_gym"]
 
 
-def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Train one agent through Gymnasium; ``progress(episode)`` is called after each episode."""
+def run_gym(settings: Settings, progress: Callable[[Progress], None] | None = None) -> RunResult:
+    """Train one agent through Gymnasium; ``progress(Progress)`` is called after each episode."""
     s_run, s_agent = settings.run, settings.agent
     env = feedback_env(settings)
     grid = settings.grid()
@@ -131,7 +131,7 @@ def run_gym(settings: Settings, progress: Callable[[int], None] | None = None) -
                 del rec_eps[-1], rec_off[-1]
                 del rec_x[rec_off[-1] :], rec_v[rec_off[-1] :], rec_a[rec_off[-1] :]
             if progress is not None:
-                progress(episode)
+                progress(Progress(episode, rewards[:episode], epsilons[:episode]))
     finally:
         env.close()
         if eval_env is not None:

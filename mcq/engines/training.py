@@ -8,14 +8,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from mcq.core.result import RunResult
+from mcq.core.result import Progress, RunResult
 from mcq.core.settings import Engine, Settings
 
 __all__ = ["train"]
 
 
-def train(settings: Settings, progress: Callable[[int], None] | None = None) -> RunResult:
-    """Run the engine ``settings.engine`` names; ``progress(episode)`` reports advance.
+def train(settings: Settings, progress: Callable[[Progress], None] | None = None) -> RunResult:
+    """Run the engine ``settings.engine`` names; ``progress(Progress)`` reports advance (raise there to stop).
 
     Both engines give the same result, bit for bit; ``result.engine`` says which one ran.
     """

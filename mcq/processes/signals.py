@@ -11,11 +11,8 @@ run together with its params, ending it, and a study worker's Optuna loop outsid
 (:func:`allowed` lets them through in the part that may be cut). A signal that arrives
 meanwhile is delivered right after.
 
-A compiled numba call never returns to the interpreter, so a signal waits for its end, and
-when the compiled code calls back into Python (numba does, to unpickle constants) the
-pending ``KeyboardInterrupt`` is raised inside that callback and surfaces as ``SystemError``.
-:func:`run_interruptibly` runs such a call on a worker thread: Python runs signal handlers
-in the main thread only, which stays free to take them at once.
+Training runs on a worker thread (:func:`train_interruptibly`), so that the main thread
+takes a signal at once, even while numba compiles.
 """
 
 from __future__ import annotations
@@ -24,8 +21,7 @@ import contextlib
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
-from typing import TypeVar
+from collections.abc import Iterator
 
 __all__ = [
     "Terminated",
@@ -37,13 +33,12 @@ __all__ = [
     "EXIT_CODES",
     "deferred",
     "allowed",
-    "run_interruptibly",
+    "train_interruptibly",
     "fork",
     "start",
     "take_held",
 ]
 
-_T = TypeVar("_T")
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 """The signals that end a run as KILLED."""
@@ -266,27 +261,42 @@ def allowed() -> Iterator[None]:
         _install(holding)
 
 
-def run_interruptibly(work: Callable[[Callable[[], bool]], _T]) -> _T:
-    """``work(cancelled)`` on a worker thread, while the main thread stays ready for signals.
+class _Cancelled(Exception):
+    """Raised in the training thread at its next progress report, once the main thread was interrupted."""
 
-    ``work`` must check ``cancelled()`` often (between compiled chunks) and return when it is
-    true. On a signal the main thread tells the worker to stop, waits briefly for it, and
-    raises the signal's exception. The worker is a daemon, so that a process ending on a
-    signal never waits for a compilation that cannot be cut short. Called outside the main
-    thread, ``work`` simply runs there.
+
+def train_interruptibly(settings, progress=None):
+    """:func:`mcq.engines.training.train` on a worker thread, the main thread ready for signals.
+
+    A compiled numba call never returns to the interpreter, so a signal would wait for its end
+    (a compilation takes 10-20 s); and where the compiled code calls back into Python (numba
+    does, to unpickle constants) a pending ``KeyboardInterrupt`` surfaces as ``SystemError``.
+    Python runs signal handlers in the main thread only, which here waits for the worker and
+    takes a signal at once; the worker stops at the engine's next progress report (a chunk of
+    tens of milliseconds). The worker is a daemon, so that a process ending on a signal never
+    waits for a compilation. Called outside the main thread, training simply runs there.
     """
+    from mcq.engines.training import train
+
     cancel = threading.Event()
+
+    def report(p) -> None:
+        if cancel.is_set():
+            raise _Cancelled
+        if progress is not None:
+            progress(p)
+
     if threading.current_thread() is not threading.main_thread():
-        return work(cancel.is_set)
+        return train(settings, report)
     outcome: list = []
 
     def target() -> None:
         try:
-            outcome.append((True, work(cancel.is_set)))
+            outcome.append((True, train(settings, report)))
         except BaseException as exc:  # handed to the caller's thread
             outcome.append((False, exc))
 
-    worker = threading.Thread(target=target, name="mcq-compiled", daemon=True)
+    worker = threading.Thread(target=target, name="mcq-training", daemon=True)
     worker.start()
     try:
         while worker.is_alive():

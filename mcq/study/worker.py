@@ -178,7 +178,7 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     - ``on_signal``, installed here for the command: SIGINT and SIGTERM are blocked across the
       fork, and the child puts the command's own handlers back before it takes them.
 
-    The compiled kernels are loaded here first (:func:`mcq.commands.run.warm_up`, a one-episode
+    The compiled kernels are loaded here first (:func:`mcq.tracking.tracked_run.warm_up`, a one-episode
     untracked run of the study's run config, as the forked launcher does for a sweep), so that
     the workers share them instead of each loading them for its first trial (about 1 CPU s each).
     """
@@ -186,7 +186,7 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
         on_start()
         run_worker(job, 0, echo)
         return []
-    from mcq.commands.run import warm_up
+    from mcq.tracking.tracked_run import warm_up
 
     # untracked (MLflow only after the fork), and before on_signal, so that Ctrl-C stops it as it would a run
     warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})

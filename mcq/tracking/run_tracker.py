@@ -11,10 +11,10 @@ ended: FINISHED when the block ends cleanly, KILLED on Ctrl-C or SIGTERM (tag
 ``mcq.signal``), FAILED on any other exception (tag ``error``), with what was logged before
 kept. The end, too, is held against a second signal. Only a process killed outright
 (SIGKILL) leaves its run RUNNING, and the next command on the store marks it KILLED.
-``python -m mcq`` has its one run tracked by a forked child, and a sweep's runs by the
-trackers of a forked tracking server (:mod:`mcq.tracking.tracking_process`): the same class, in
-processes that imported MLflow while the command composed and trained, which also end a run
-KILLED when the process it came from alone is killed outright.
+
+A training run's series are thinned to about every ``tracking.series_every``-th episode,
+always keeping episode 1, the solve episode and the last; :class:`LiveSeries` logs them
+while the run trains, and the end logs the rest.
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ from mcq.tracking.store import StoreError, artifact_root, faults, open_store, pr
 __all__ = [
     "RunTracker",
     "RunRecord",
+    "LiveSeries",
+    "series_points",
     "result_record",
     "run_outcome",
     "run_name",
@@ -136,10 +138,51 @@ def _experiment_id(client, name: str, uri: str) -> str:
     return exp.experiment_id
 
 
+LIVE_SECONDS = 2.0
+"""How often at most a training run's new points are logged while it trains (the UI shows them)."""
+
+
+def _thinned(steps: np.ndarray, values: np.ndarray, m: int, always=(), last: bool = True):
+    """Every ``m``-th point, the points at the episodes ``always``, and (``last``) the last one."""
+    keep = (np.arange(1, steps.size + 1) % m == 0) | np.isin(steps, np.asarray(always, dtype=np.int64))
+    if last and steps.size:
+        keep[-1] = True
+    return steps[keep], values[keep]
+
+
+def series_points(
+    s: Settings, rewards, epsilons, eval_series=None, solve=None, final: bool = True, after: int = 0
+) -> list:
+    """The thinned series of a run's first ``rewards.size`` episodes, as (key, value, ms, step).
+
+    A series with a point every ``period`` episodes keeps every (k // period)-th: each about
+    every k-th episode, in step with the others when k is a multiple of period. Which points
+    are kept depends only on their episode, so the points of a run's prefix (``final=False``,
+    while it trains) are all among those of the whole run. Only points past episode ``after``.
+    """
+    k = s.tracking.series_every
+    episodes = np.arange(1, rewards.size + 1)
+    special = [1] if solve is None else [1, solve]
+    series = {"episode_reward": (episodes, rewards, 1, special), "epsilon": (episodes, epsilons, 1, special)}
+    w = s.run.stats_every
+    whole = rewards if final else rewards[: rewards.size - rewards.size % w]
+    steps, lo, mean, hi = window_stats(whole, w)
+    for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
+        series[name] = (steps, vals, w, ())
+    for name, (steps, vals) in (eval_series or {}).items():
+        series[name] = (steps, vals, s.eval.every, ())
+    ts = int(time.time() * 1000)
+    points = []
+    for name, (steps, vals, period, always) in series.items():
+        kept, values = _thinned(np.asarray(steps), np.asarray(vals), max(1, k // period), always, last=final)
+        later = kept > after
+        points += [(name, float(x), ts, int(e)) for e, x in zip(kept[later], values[later])]
+    return points
+
+
 @dataclass(frozen=True)
 class RunRecord:
-    """What a finished training run logs, apart from its artifact files: built without MLflow,
-    so that a process that has not imported it (:mod:`mcq.tracking.tracking_process`) can build it."""
+    """What a finished training run logs, apart from its artifact files."""
 
     summary: dict[str, float]
     metrics: list[tuple[str, float, int, int]]
@@ -160,20 +203,9 @@ def result_record(result: RunResult, wall_seconds: float, folder: Path, figures:
     eval_summary, eval_series = result_eval_metrics(result)  # greedy evaluation: scalars and series
     summary.update(eval_summary)
     ts = int(time.time() * 1000)
+    solve = int(summary["episodes_to_solve"]) if summary.get("solved") else None
     metrics = [(k, float(v), ts, 0) for k, v in summary.items()]
-    k = s.tracking.series_every
-    episodes = np.arange(1, result.episodes + 1)
-    series = {"episode_reward": (episodes, result.rewards, 1), "epsilon": (episodes, result.epsilons, 1)}
-    steps, lo, mean, hi = window_stats(result.rewards, s.run.stats_every)
-    for name, vals in (("window_reward_min", lo), ("window_reward_mean", mean), ("window_reward_max", hi)):
-        series[name] = (steps, vals, s.run.stats_every)
-    for name, (steps, vals) in eval_series.items():
-        series[name] = (steps, vals, s.eval.every)
-    for name, (steps, vals, period) in series.items():
-        # A series with a point every ``period`` episodes keeps every (k // period)-th: each
-        # about every k-th episode, and in step with the others when k is a multiple of period.
-        m = max(1, k // period)
-        metrics += [(name, float(x), ts, int(e)) for e, x in zip(steps[m - 1 :: m], vals[m - 1 :: m])]
+    metrics += series_points(s, result.rewards, result.epsilons, eval_series, solve)
 
     import yaml
 
@@ -190,10 +222,7 @@ def result_record(result: RunResult, wall_seconds: float, folder: Path, figures:
         # The x-v projection of a grid this fine cannot be held; the run itself is whole.
         tags["mcq.figures_skipped"] = "the Q-table projection does not fit in memory"
     elif figures:
-        from mcq.commands.gc_pause import held
-
-        with held():  # matplotlib's import: long-lived objects (mcq.commands.gc_pause)
-            from mcq.plots.run_figures import save_run_figures
+        from mcq.plots.run_figures import save_run_figures
 
         (folder / "figures").mkdir()
         save_run_figures(result, folder / "figures")
@@ -232,6 +261,8 @@ class RunTracker:
         self.uri = tracking.uri
         self.figures = figures
         self.run_id: str | None = None
+        self.logged: set[tuple[str, int]] = set()
+        """(key, step) of the series points already logged (by :class:`LiveSeries`)."""
         self.client = open_store(tracking.uri)
         tags = {**process_tags(), **tags}  # a caller's own (a forked tracker's) name the command's process
         if parent_run_id:
@@ -257,10 +288,6 @@ class RunTracker:
 
     def __enter__(self) -> RunTracker:
         return self
-
-    def check(self) -> None:
-        """Nothing to check between calls here: each call raises its store's fault itself
-        (a :class:`mcq.tracking.tracking_process.ForkedRunTracker` learns of one in between)."""
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         self._end(exc_type, exc)
@@ -318,9 +345,16 @@ class RunTracker:
             repo = get_artifact_repository(self.run.info.artifact_uri, tracking_uri=self.uri)
             repo.log_artifacts(str(local_dir), artifact_path)
 
+    def log_series(self, points: list[tuple[str, float, int, int]]) -> None:
+        """Series points not logged before (the rest are skipped), remembered as logged."""
+        new = [m for m in points if (m[0], m[3]) not in self.logged]
+        if new:
+            self._log(new)
+            self.logged.update((m[0], m[3]) for m in new)
+
     def log_record(self, record: RunRecord, folder: str | Path) -> None:
         """A run's metrics and tags, and the files of ``folder`` (its artifacts, in one call)."""
-        self._log(record.metrics)
+        self._log([m for m in record.metrics if (m[0], m[3]) not in self.logged])
         if record.tags:
             self.set_tags(record.tags)
         self.log_artifacts(folder)
@@ -331,6 +365,29 @@ class RunTracker:
             record = result_record(result, wall_seconds, Path(tmp), self.figures)
             self.log_record(record, tmp)
         return record.summary
+
+
+class LiveSeries:
+    """A progress callback that logs a training run's new series points while it trains.
+
+    At most every :data:`LIVE_SECONDS`, from the engine's own progress reports (between
+    compiled chunks, or after a gym episode), in the training's thread: no process or thread
+    of its own. A store that fails meanwhile raises here, which stops the training.
+    """
+
+    def __init__(self, tracker: RunTracker, settings: Settings):
+        self.tracker, self.settings = tracker, settings
+        self.due = time.monotonic() + LIVE_SECONDS
+        self.after = 0
+        """The episode up to which points have been logged."""
+
+    def __call__(self, progress) -> None:
+        if time.monotonic() < self.due or progress.episode == 0:
+            return
+        s, p = self.settings, progress
+        self.tracker.log_series(series_points(s, p.rewards, p.epsilons, final=False, after=self.after))
+        self.after = p.episode - p.episode % s.run.stats_every  # windows past it are not complete yet
+        self.due = time.monotonic() + LIVE_SECONDS
 
 
 def _param_value(v) -> str:

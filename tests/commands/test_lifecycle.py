@@ -29,8 +29,9 @@ from lifecycle_support import (
 from mlflow.tracking import MlflowClient
 
 from mcq.commands.run import main as mcq_main
+from mcq.config.schema import settings_from_dict
 from mcq.core.settings import TrackingSettings
-from mcq.processes.signals import Terminated, allowed, deferred, run_interruptibly
+from mcq.processes.signals import Terminated, allowed, deferred, train_interruptibly
 from mcq.tracking.run_tracker import RunTracker
 from mcq.tracking.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
 
@@ -107,23 +108,23 @@ def test_a_signal_that_lands_in_a_finalizer_is_raised_again_in_the_code_that_was
     assert fired and len(refs) == 3
 
 
-def test_a_worker_stops_at_its_next_chunk_when_the_main_thread_is_interrupted():
-    chunks = []
+@pytest.mark.parametrize("engine", ["fast", "gym"])
+def test_training_stops_at_its_next_report_when_the_main_thread_is_interrupted(engine):
+    reports = []
 
-    def work(cancelled):
-        while not cancelled():
-            chunks.append(1)
-            if len(chunks) == 3:
-                signal.raise_signal(signal.SIGINT)  # handled in the main thread, not here
-            time.sleep(0.01)
-        return "stopped"
+    def progress(p):
+        reports.append(p.episode)
+        if len(reports) == 3:
+            signal.raise_signal(signal.SIGINT)  # handled in the main thread, not here
+        time.sleep(0.01)
 
+    long_run = {"engine": engine, "run": {"max_episodes": 3_000_000, "wins_to_solve": 100_000_000}}
     with pytest.raises(KeyboardInterrupt):
-        run_interruptibly(work)
-    seen = len(chunks)
+        train_interruptibly(settings_from_dict({**long_run, "tracking": {"enabled": False}}), progress)
+    seen = len(reports)
     assert seen >= 3
-    time.sleep(0.05)
-    assert len(chunks) == seen  # the worker has stopped
+    time.sleep(0.2)
+    assert len(reports) == seen  # the training thread has stopped
 
 
 @pytest.mark.slow  # a real MLflow store: its creation and MLflow's import are seconds of a worker

@@ -157,7 +157,7 @@ def test_the_report_help_and_a_quote_in_a_filter_value(tmp_path, monkeypatch, ca
 def test_a_run_whose_figures_cannot_be_drawn_finishes_and_says_so(mlflow_uri):
     from mlflow.tracking import MlflowClient
 
-    from mcq.commands.run import tracked_run
+    from mcq.tracking.tracked_run import tracked_run
 
     cfg = {"discretizer": {"bins": 100000}, "run": {"max_episodes": 5}, "tracking": {"uri": mlflow_uri}}
     result, _, run_id = tracked_run(cfg, show_progress=False, echo=lambda *_: None)

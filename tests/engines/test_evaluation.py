@@ -16,7 +16,6 @@ import pytest
 from mlflow.tracking import MlflowClient
 from test_engine_parity import assert_same_run, cases
 
-from mcq.commands.run import tracked_run
 from mcq.config.schema import settings_from_dict
 from mcq.core.metrics import episodes_to_solve, eval_metrics, robust_solve
 from mcq.core.settings import ConfigError, EvalSettings
@@ -24,6 +23,7 @@ from mcq.engines.evaluation import start_positions
 from mcq.engines.greedy_rollout import greedy_evaluation
 from mcq.engines.training import train
 from mcq.tracking.artifacts import read_evaluation, read_q_table
+from mcq.tracking.tracked_run import tracked_run
 
 SMALL = ("eval.every=10", "eval.starts=7", "run.max_episodes=40", "run.snapshot_episodes=[20]")
 

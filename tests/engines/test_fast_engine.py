@@ -60,7 +60,7 @@ def test_progress_chunks_do_not_change_the_run(compose, monkeypatch):
     plain = train(_fast(compose, *overrides))
     monkeypatch.setattr(mcq.engines.fast_engine, "CHUNK_STEPS", 7 * 200)  # 7 episodes of at most 200 steps
     seen = []
-    chunked = train(_fast(compose, *overrides), progress=seen.append)
+    chunked = train(_fast(compose, *overrides), progress=lambda p: seen.append(p.episode))
     assert _same(plain, chunked)
     assert seen == sorted(seen) and seen[-1] == chunked.episodes and len(seen) >= chunked.episodes // 7
 
@@ -96,7 +96,7 @@ def test_two_threads_give_the_sequential_results(compose):
 def test_tracked_run_tags_the_engine_that_ran(compose, mlflow_uri):
     from mlflow.tracking import MlflowClient
 
-    from mcq.commands.run import tracked_run
+    from mcq.tracking.tracked_run import tracked_run
 
     result, _, run_id = tracked_run(
         compose(f"tracking.uri={mlflow_uri}", "run.max_episodes=5"), show_progress=False, echo=lambda *_: None

@@ -7,15 +7,10 @@ saying why, only where no PostgreSQL server binaries exist; .ci/run installs the
 
 from __future__ import annotations
 
-import glob
-import os
-import shutil
-import socket
-import subprocess
-import tempfile
 import time
 
 import pytest
+from postgres_support import free_port
 from test_study_support import children, run_command, study_args
 from test_study_workers import check_budget, distinct, start_two_at_once
 
@@ -23,75 +18,6 @@ pytestmark = [
     pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
     pytest.mark.usefixtures("mlflow_uri"),  # tmp_path/mlflow.db: a copy of a whole store
 ]
-
-
-def _pg_bin() -> str | None:
-    found = shutil.which("pg_ctl")
-    if found:
-        return os.path.dirname(os.path.realpath(found))
-    versions = sorted(glob.glob("/usr/lib/postgresql/*/bin/pg_ctl"), key=lambda p: int(p.split("/")[-3]))
-    return os.path.dirname(versions[-1]) if versions else None
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def postgres_url():
-    pytest.importorskip("psycopg2", reason="psycopg2 (the PostgreSQL driver, a dependency of mcq) is not installed")
-    bindir = _pg_bin()
-    if bindir is None:
-        pytest.skip(
-            "no PostgreSQL server binaries (pg_ctl, initdb): "
-            "install them with apt-get install postgresql, as .ci/run does"
-        )
-    as_user: list[str] = []
-    root = tempfile.mkdtemp(prefix="mcq-pg-")
-    if os.geteuid() == 0:
-        import pwd
-
-        try:
-            pg = pwd.getpwnam("postgres")
-        except KeyError:
-            pytest.skip("running as root and there is no 'postgres' user to run the server as")
-        runuser = shutil.which("runuser")
-        if runuser is None:
-            pytest.skip("running as root and runuser is missing, so the server cannot run as 'postgres'")
-        os.chown(root, pg.pw_uid, pg.pw_gid)
-        as_user = [runuser, "-u", "postgres", "--"]
-    data, port = os.path.join(root, "data"), _free_port()
-
-    def pg(*cmd, check=True):
-        return subprocess.run([*as_user, *cmd], capture_output=True, text=True, check=check, timeout=120)
-
-    pg(f"{bindir}/initdb", "-D", data, "-U", "mcq", "--auth=trust", "-E", "UTF8", "--no-sync")
-    pg(
-        f"{bindir}/pg_ctl",
-        "-D",
-        data,
-        "-l",
-        os.path.join(root, "server.log"),
-        "-w",
-        "-t",
-        "60",
-        "-o",
-        f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off",
-        "start",
-    )
-    try:
-        import psycopg2
-
-        conn = psycopg2.connect(host="127.0.0.1", port=port, user="mcq", dbname="postgres")
-        conn.autocommit = True
-        conn.cursor().execute("CREATE DATABASE studies")
-        conn.close()
-        yield f"postgresql+psycopg2://mcq@127.0.0.1:{port}/studies"
-    finally:
-        pg(f"{bindir}/pg_ctl", "-D", data, "-m", "immediate", "-w", "stop", check=False)
-        shutil.rmtree(root, ignore_errors=True)
 
 
 @pytest.mark.slow
@@ -119,7 +45,7 @@ def test_a_grid_shared_by_two_commands_runs_every_point_once(tmp_path, postgres_
 
 @pytest.mark.slow
 def test_a_server_that_is_down_is_one_line_within_15_s(tmp_path):
-    port = _free_port()  # nothing listens there
+    port = free_port()  # nothing listens there
     started = time.monotonic()
     p = run_command(tmp_path, study_args(tmp_path, storage=f"postgresql://mcq@127.0.0.1:{port}/studies"))
     lines = [line for line in p.stderr.splitlines() if line.strip()]

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 
-from mcq.commands.run import tracked_run
 from mcq.config.schema import settings_from_dict
 from mcq.tracking.artifacts import read_episodes, read_q_table, read_trajectories
 from mcq.tracking.experiment_notes import KIND_TAG, NOTE_TAG, TRAINING_KIND, VIEW_KEY
 from mcq.tracking.run_tracker import RunTracker, experiment_id, run_name
+from mcq.tracking.tracked_run import tracked_run
 
 pytestmark = pytest.mark.slow  # real MLflow stores, many runs
 
@@ -117,8 +117,18 @@ def test_sweeps_can_skip_figures_and_thin_the_series(compose, mlflow_uri):
     names = {a.path for a in client.list_artifacts(run_id)}
     assert "figures" not in names and "episodes.npz" in names
     hist = client.get_metric_history(run_id, "episode_reward")
-    assert [m.step for m in hist] == [5, 10, 15, 20]
-    assert [m.value for m in hist] == result.rewards[4::5].tolist()
+    assert [m.step for m in hist] == [1, 5, 10, 15, 20, 23]  # the first and the last episode too
+    assert [m.value for m in hist] == [result.rewards[e - 1] for e in (1, 5, 10, 15, 20, 23)]
+
+
+def test_the_thinned_series_keep_the_solve_episode(compose, mlflow_uri):
+    _, summary, run_id = _run(
+        compose, mlflow_uri, "tracking.figures=false", "tracking.series_every=100", "eval.every=0"
+    )
+    solve = int(summary["episodes_to_solve"])
+    assert solve % 100 != 0
+    steps = [m.step for m in MlflowClient(mlflow_uri).get_metric_history(run_id, "episode_reward")]
+    assert steps == [1, *range(100, solve, 100), solve]
 
 
 def test_every_series_is_thinned_in_step_with_the_others(compose, mlflow_uri):
@@ -137,6 +147,7 @@ def test_every_series_is_thinned_in_step_with_the_others(compose, mlflow_uri):
     steps = {k: [m.step for m in client.get_metric_history(run_id, k)] for k in ("episode_reward", "epsilon")}
     for k in ("window_reward_min", "window_reward_mean", "window_reward_max", "eval_success", "eval_return_mean"):
         steps[k] = [m.step for m in client.get_metric_history(run_id, k)]
+    assert steps.pop("episode_reward") == steps.pop("epsilon") == [1, 20, 40, 60]  # and the first episode
     assert all(s == [20, 40, 60] for s in steps.values()), steps  # every 4th window, every 2nd evaluation
     assert result.evaluation.episodes.tolist() == [10, 20, 30, 40, 50, 60]  # eval.npz keeps every one
     win = client.get_metric_history(run_id, "window_reward_max")

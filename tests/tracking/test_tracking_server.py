@@ -16,7 +16,6 @@ import sys
 import numpy as np
 import pytest
 import server_support
-from test_study_postgres import postgres_url  # noqa: F401  (the fixture)
 
 pytestmark = pytest.mark.slow
 

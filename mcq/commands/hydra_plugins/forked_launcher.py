@@ -1,25 +1,27 @@
 """A Hydra launcher that runs a sweep's jobs in worker processes forked from the launching one.
 
 Hydra's joblib launcher starts its workers through loky, which executes a fresh interpreter
-per worker: each pays Python, Hydra, numba's kernel, MLflow and its SQLite store again (about
-5 CPU s), and every job ships its config, Hydra's context and its whole singleton state
-through cloudpickle. For mcq's sub-second jobs that made sweeps slower than running them one
-after the other (the 120-job ``exp2``: 112 s against 55 s). This launcher warms the launching
-process once (the compiled kernel, the composition cache, and MLflow with its store where the
-jobs log in their own processes), then forks ``n_jobs`` workers that inherit it all and take
-the jobs one at a time over a pipe (an index and its overrides in, Hydra's ``JobReturn``
-out). The warming is ``warm_up``, a function given the first job's config (``mcq.commands.run.warm_up``);
-without one, the first job runs in the launching process before the workers fork. Each job
-runs exactly as Hydra's basic launcher runs it (``load_sweep_config`` then ``run_job``), so
+per worker: each pays Python, Hydra, numba's kernel and MLflow again (about 5 CPU s), and
+every job ships its config and Hydra's context through cloudpickle. For mcq's sub-second jobs
+that made sweeps slower than running them one after the other. This launcher warms the
+launching process once (``warm_up``, given the first job's config: the compiled kernel,
+MLflow's modules, the composition cache), then forks ``n_jobs`` workers that inherit it all
+and take the jobs one at a time over a pipe (an index and its overrides in, Hydra's
+``JobReturn`` out). Each worker opens its own MLflow client at its first run and keeps it.
+Without ``warm_up`` the first job runs in the launching process before the workers fork. Each
+job runs as Hydra's basic launcher runs it (``load_sweep_config`` then ``run_job``), so
 callbacks, output folders and results are the same.
+
+Python's pools do not fit: a worker killed outright leaves ``multiprocessing.Pool`` waiting
+for its task forever, and breaks a ``ProcessPoolExecutor`` whole, killing the other workers'
+runs. Here a dead worker fails its one job, and another takes its place.
 
 Signals: a worker's job is a RunTracker run like any other, ended KILLED on Ctrl-C or SIGTERM
 (Ctrl-C reaches every worker, being sent to the terminal's process group). When the launching
 process is interrupted it hands its signal to every worker that has not reported within
 :data:`GRACE_SECONDS`, waits for them, and raises with the ids of the runs they ended in
-``killed_runs``. Workers get SIGTERM should the launching process die outright (Linux's
-parent-death signal), so none outlives it. Fork is POSIX-only; elsewhere the jobs run one
-after the other, as Hydra's basic launcher would.
+``killed_runs``. A worker whose launching process died outright finishes its job and ends at
+its next read. Fork is POSIX-only; elsewhere the jobs run one after the other.
 
 No ``from __future__ import annotations``: Hydra executes plugin modules outside
 ``sys.modules``, where dataclasses cannot resolve string annotations.
@@ -43,7 +45,6 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, open_dict
 
 from mcq.processes import signals
-from mcq.processes.parent_death import die_with_parent
 
 GRACE_SECONDS = 0.5
 """How long an interrupted launcher waits for its workers to report before passing its signal on."""
@@ -242,8 +243,6 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
     """A worker: run the jobs it is sent until told to stop (``None``) or interrupted."""
     from mcq.processes.signals import deferred, signal_number
 
-    if not die_with_parent(parent, signal.SIGTERM):
-        return
     try:
         signals.take_held()
         while (job := conn.recv()) is not None:
@@ -296,9 +295,9 @@ def _picklable(ret: JobReturn) -> JobReturn:
 class ForkedLauncherConf:
     _target_: str = "hydra_plugins.mcq_sweeper.forked_launcher.ForkedLauncher"
     n_jobs: int = -1
-    warm_up: str | None = "mcq.commands.run.warm_up"
+    warm_up: str | None = "mcq.tracking.tracked_run.warm_up"
     """A function given the first job's task config, run here before the workers fork instead of
-    the first job: what it loads, every worker inherits (``mcq.commands.run.warm_up``)."""
+    the first job: what it loads, every worker inherits (``mcq.tracking.tracked_run.warm_up``)."""
 
 
 ConfigStore.instance().store(group="hydra/launcher", name="forked", node=ForkedLauncherConf, provider="mcq")

@@ -1,5 +1,6 @@
-"""``python -m mcq``'s run tracked by its forked child: what it logs, how it ends, and that the
-child never outlives its use. Real processes, real signals, real SQLite stores."""
+"""``python -m mcq``'s run tracked in its own process: what it logs, that it is live while it
+trains, and how a run whose process was killed outright is ended. Real processes, real signals,
+real SQLite stores."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ import pytest
 from lifecycle_support import LONG_RUN, command, copy_store, env, runs, session_processes, start, stop, wait_for
 from mlflow.tracking import MlflowClient
 
-from mcq.commands.run import tracked_run
 from mcq.tracking.store import KILLED_REASON_TAG, PID_START_TAG, PID_TAG
+from mcq.tracking.tracked_run import tracked_run
 
 pytestmark = pytest.mark.slow  # real processes that import MLflow
 
@@ -36,7 +37,7 @@ def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose, mlflow_tem
     proc = start(tmp_path / "cmd", *args)
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    assert session_processes(proc.pid) == []  # the child has ended with the command
+    assert session_processes(proc.pid) == []
     shutil.copyfile(mlflow_template, tmp_path / "here.db")
     here = f"sqlite:///{tmp_path / 'here.db'}"
     _, _, here_id = tracked_run(compose(*args, f"tracking.uri={here}"), show_progress=False, echo=lambda *_: None)
@@ -49,8 +50,8 @@ def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose, mlflow_tem
     cmd_params, here_params = dict(cmd_run.data.params), dict(here_run.data.params)
     assert cmd_params.pop("tracking.uri") == "sqlite:///mlflow.db" and here_params.pop("tracking.uri") == here
     assert cmd_params == here_params
-    assert cmd_run.data.tags[PID_TAG] == str(proc.pid)  # the command's process, not its child's
-    # it spans the training, as in process: it starts when the command asks, not once the child has MLflow
+    assert cmd_run.data.tags[PID_TAG] == str(proc.pid)
+    # it spans the training: created before it starts
     assert cmd_run.info.end_time - cmd_run.info.start_time > cmd_run.data.metrics["wall_seconds"] * 1000
     skip = {PID_TAG, PID_START_TAG}
     assert {k: v for k, v in cmd_run.data.tags.items() if k not in skip} == {
@@ -67,25 +68,62 @@ def test_a_command_logs_what_a_run_in_process_logs(tmp_path, compose, mlflow_tem
     assert len([f for f in files if f.startswith("figures/") and f.endswith(".png")]) == 5
 
 
-def test_a_command_killed_outright_has_its_run_ended_killed_by_the_child(tmp_path, mlflow_template):
+def test_a_long_run_is_live_while_it_trains(tmp_path, mlflow_template):
+    """Its newest points reach the store while it trains, and keep coming."""
     db = copy_store(mlflow_template, tmp_path)
     proc = start(tmp_path, *LONG_RUN)
     try:
         wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
-        os.kill(proc.pid, signal.SIGKILL)  # the command alone: its child stays to end the run
-        proc.wait(timeout=30)
-        wait_for(lambda: [s for _, s in runs(db)] == ["KILLED"], timeout=60)
-        wait_for(lambda: session_processes(proc.pid) == [], timeout=30)
+        first = wait_for(lambda: _last_step(db, "episode_reward"), timeout=60, proc=proc)
+        wait_for(lambda: _last_step(db, "episode_reward") > first, timeout=60, proc=proc)
+        wait_for(lambda: _last_step(db, "window_reward_mean") and _last_step(db, "epsilon"), timeout=60, proc=proc)
+        assert [s for _, s in runs(db)] == ["RUNNING"]
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
     finally:
         stop(proc)
-    [(run_id, _)] = runs(db)
+    assert proc.returncode == 130, err
+    assert [s for _, s in runs(db)] == ["KILLED"]
+    steps = _steps(db, "episode_reward")
+    assert steps[0] == 1 and len(steps) == len(set(steps))  # each point logged once
+
+
+def _steps(db, key: str) -> list[int]:
+    import sqlite3
+
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5) as con:
+        return [r[0] for r in con.execute("SELECT step FROM metrics WHERE key = ? ORDER BY step", (key,))]
+
+
+def _last_step(db, key: str) -> int:
+    try:
+        steps = _steps(db, key)
+    except Exception:
+        return 0
+    return steps[-1] if steps else 0
+
+
+def test_a_command_killed_outright_has_its_run_ended_killed_by_the_next_command(tmp_path, mlflow_template):
+    db = copy_store(mlflow_template, tmp_path)
+    proc = start(tmp_path, *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        assert [s for _, s in runs(db)] == ["RUNNING"]
+        assert session_processes(proc.pid) == []
+    finally:
+        stop(proc)
+    done = command(tmp_path, "run.max_episodes=1", "tracking.figures=false")
+    assert done.returncode == 0, done.stderr
+    [(run_id, status), _] = runs(db)
+    assert status == "KILLED"
     reason = MlflowClient(f"sqlite:///{db}").get_run(run_id).data.tags[KILLED_REASON_TAG]
     assert f"process {proc.pid} " in reason
 
 
-def test_no_child_outlives_a_command_that_tracks_nothing(tmp_path):
-    """Bad input: the command returns, and ends its child. (A signal during start-up, which
-    ends the command by ``os._exit``, is tested with the other signals in test_lifecycle.)"""
+def test_no_process_outlives_a_command_that_tracks_nothing(tmp_path):
+    """Bad input: the command returns, and leaves no process behind."""
     bad = subprocess.Popen(
         [sys.executable, "-m", "mcq", "agent.alpha=7"],
         cwd=tmp_path,

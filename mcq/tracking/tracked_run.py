@@ -1,0 +1,151 @@
+"""One tracked training run: settings in, an MLflow run that is live while it trains.
+
+The run is created with its params as training starts, its episode series are logged while
+it trains (:class:`~mcq.tracking.run_tracker.LiveSeries`), and its summary, the rest of its
+series, its arrays and figures when it ends. ``python -m mcq``, each job of a sweep and the
+study's held-out runs all go through :func:`tracked_run`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from mcq.config.schema import settings_from_dict
+from mcq.core.metrics import summary_metrics
+from mcq.core.settings import Settings
+from mcq.processes.signals import train_interruptibly
+
+__all__ = ["tracked_run", "warm_up"]
+
+
+def tracked_run(
+    cfg,
+    show_progress: bool = True,
+    echo=print,
+    ui_hint: bool = True,
+    varying: str = "",
+    ids: dict | None = None,
+):
+    """Train once from :class:`Settings` (or a config to validate), log to MLflow when enabled.
+
+    Returns (result, summary, run_id). ``ui_hint=False`` leaves out the lines with the MLflow UI
+    command and the runs link (a multirun prints them once, in its closing summary); ``varying``
+    (the job's values of the keys its sweep varies) is named in the summary line; ``ids``, when
+    given, receives the run's ``experiment_id`` (for that closing summary's link).
+    """
+    settings = cfg if isinstance(cfg, Settings) else settings_from_dict(cfg)
+    with _Progress(settings.run.max_episodes, show_progress) as progress:
+        if not settings.tracking.enabled:
+            started = time.perf_counter()
+            result = train_interruptibly(settings, progress)
+            progress.close()
+            summary = summary_metrics(result.rewards, result.lengths, result.won, settings.run.wins_to_solve)
+            summary["wall_seconds"] = time.perf_counter() - started
+            _report(result, summary, None, settings, echo, ui_hint, varying)
+            return result, summary, None
+        from mcq.tracking.run_tracker import LiveSeries, RunTracker, run_name, run_tags
+
+        with RunTracker(
+            settings.tracking,
+            run_name(settings),
+            settings.to_dict(),
+            run_tags(settings, str(settings.engine)),
+            figures=settings.tracking.figures,
+        ) as tracker:
+            live = LiveSeries(tracker, settings)
+
+            def report(p) -> None:
+                live(p)
+                progress(p)
+
+            started = time.perf_counter()
+            result = train_interruptibly(settings, report)
+            progress.close()
+            summary = tracker.log_result(result, wall_seconds=time.perf_counter() - started)
+        if ids is not None:
+            ids["experiment_id"] = tracker.experiment_id
+        _report(result, summary, tracker.run_id, settings, echo, ui_hint, varying, tracker.experiment_id)
+        return result, summary, tracker.run_id
+
+
+class _Progress:
+    """Episode progress bar, created on the first report so that set-up time is not counted.
+
+    tqdm's ``delay`` keeps it hidden on runs shorter than a second, and ``disable=None`` when
+    stderr is no terminal (a log file or a pipe would get every redraw as text).
+    """
+
+    def __init__(self, total: int, show: bool):
+        self.total, self.show = total, show
+        self.bar = None
+        self.done = 0
+
+    def __call__(self, p) -> None:
+        episode = p.episode
+        if not self.show:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=self.total, unit="ep", delay=1.0, leave=False, file=sys.stderr, dynamic_ncols=True, disable=None
+            )
+        self.bar.update(episode - self.done)
+        self.done = episode
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="", experiment_id=None) -> None:
+    s = settings
+    if summary.get("solved"):
+        head = f"solved in {int(summary['episodes_to_solve'])} episodes"
+    else:
+        head = f"not solved in {result.episodes} episodes (best streak {int(summary['max_win_streak'])})"
+    echo(
+        f"mcq: {s.modality.label}{f' [{varying}]' if varying else ''} seed {s.run.seed}: {head}; reward min/mean/max "
+        f"{summary['reward_min']:.0f}/{summary['reward_mean']:.1f}/{summary['reward_max']:.0f}; "
+        f"{result.steps_total} steps in {result.train_seconds:.2f} s"
+    )
+    if run_id:
+        echo(f"mcq: MLflow run {run_id} in experiment '{s.tracking.experiment}' at {s.tracking.uri}")
+        if ui_hint:
+            echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
+            if experiment_id is not None:  # MLflow 3 opens an experiment on its GenAI page; this is its runs table
+                from mcq.tracking.experiment_notes import runs_link
+
+                echo(f"mcq: then the runs: {runs_link(experiment_id)}")
+
+
+def warm_up(cfg) -> None:
+    """What a sweep's forked workers would each load again, loaded once before they fork.
+
+    The compiled kernels (a one-episode run of the first job's settings, evaluated: about
+    0.5 s a process), matplotlib and the figures when the jobs draw them (about 0.4 s a
+    process), and MLflow's modules. Not a store: a database connection must not cross a fork,
+    so each worker opens its own at its first run and keeps it for the rest.
+    """
+    from mcq.config.schema import settings_from_config
+    from mcq.engines.training import train
+
+    settings = settings_from_config(cfg)
+    config = settings.to_dict()
+    run = {**config["run"], "max_episodes": 1, "solve_rule": "none"}
+    off = {**config, "run": run, "eval": {**config["eval"], "every": 1}, "tracking": {"enabled": False}}
+    train(settings_from_dict(off))
+    if settings.tracking.enabled and settings.tracking.figures:
+        import mcq.plots.run_figures  # noqa: F401
+    if settings.tracking.enabled:
+        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
+
+        import mcq.tracking.run_tracker  # noqa: F401
