@@ -86,8 +86,10 @@ def fail(prog: str, exc: BaseException, code: int = EXIT_BAD_INPUT) -> int:
 
 
 def _line(prog: str, exc: BaseException) -> str:
+    from mcq.config.masking import masked
+
     text = " ".join(str(exc).split("\n"))
-    return f"{prog}: error: {text}"
+    return masked(f"{prog}: error: {text}")
 
 
 class JobFailure(SystemExit):
@@ -114,10 +116,6 @@ def run(app: App, argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (signals.Terminated)
         code = signals.interrupted(exc, app.prog)
     finally:
-        from mcq.tracking.store import release
-
-        with signals.deferred():
-            release()  # also when the command ends by a signal, which skips the exit handlers
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and
             # matplotlib's objects (about a second of every run); the process exits next.

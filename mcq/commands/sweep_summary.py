@@ -18,6 +18,8 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from mcq.config.masking import masked
+
 __all__ = ["SweepSummary", "JOB_FILE", "summarize", "swept_overrides"]
 
 JOB_FILE = "mcq_job.json"
@@ -42,7 +44,8 @@ class SweepSummary(Callback):
             return
         value = job_return.return_value if job_return.status.name == "COMPLETED" else None
         record = dict(value) if isinstance(value, dict) else {"status": "FAILED"}
-        record["overrides"] = list(hydra_cfg.overrides.task)
+        record = {k: masked(v) if isinstance(v, str) else v for k, v in record.items()}
+        record["overrides"] = [masked(o) for o in hydra_cfg.overrides.task]
         Path(hydra_cfg.runtime.output_dir, JOB_FILE).write_text(json.dumps(record))
 
     def on_multirun_end(self, config, **kwargs: Any) -> None:
@@ -121,6 +124,6 @@ def summarize(records: list[dict], wall_seconds: float) -> list[str]:
         if r.get("run_id"):
             stores[r["tracking_uri"]].update([r["experiment_id"]] if r.get("experiment_id") else [])
     for uri in sorted(stores):
-        lines.append(f"mcq: open the UI with: mlflow ui --backend-store-uri {uri}")
+        lines.append(f"mcq: open the UI with: mlflow ui --backend-store-uri {masked(uri)}")
         lines += [f"mcq: then the runs: {runs_link(e)}" for e in sorted(stores[uri])]
     return lines

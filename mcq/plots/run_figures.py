@@ -23,7 +23,6 @@ from mcq.core.metrics import episodes_to_solve, robust_solve, window_stats  # no
 from mcq.core.mountain_car import GOAL_POSITION, MAX_POSITION, MAX_SPEED, MIN_POSITION, REWARD_THRESHOLD  # noqa: E402
 from mcq.core.projection import project_xv, xv_channels  # noqa: E402
 from mcq.core.result import RunResult  # noqa: E402
-from mcq.plots.figure_layout import Layout, reused  # noqa: E402
 
 __all__ = [
     "q_table_figure",
@@ -38,6 +37,15 @@ __all__ = [
     "PNG_OPTIONS",
     "save_run_figures",
 ]
+
+
+class Layout:
+    """A figure's fixed part, built before a run's data is drawn on it: ``panels`` are the axes
+    drawn on, ``parts`` what the drawing updates (titles, colour-scaled images)."""
+
+    def __init__(self, fig: Figure, panels, **parts):
+        self.fig, self.panels, self.parts = fig, list(panels), parts
+
 
 ACTIONS = ("left", "none", "right")
 _NOT_VISITED = "not visited"
@@ -380,17 +388,13 @@ def eval_figure(result: RunResult, layout: Layout | None = None) -> Figure:
     return fig
 
 
-def _no_key(result: RunResult) -> tuple:
-    return ()
-
-
 #: Each figure by file name: its layout's key, the layout, and the figure drawn on one.
 _FIGURES = {
-    "q_table_evolution.png": (_q_table_key, _q_table_layout, q_table_figure),
-    "trajectories.png": (_trajectory_key, _trajectory_layout, trajectory_figure),
-    "reward.png": (_no_key, _reward_layout, reward_figure),
-    "epsilon.png": (_no_key, _epsilon_layout, epsilon_figure),
-    "eval.png": (_no_key, _eval_layout, eval_figure),
+    "q_table_evolution.png": q_table_figure,
+    "trajectories.png": trajectory_figure,
+    "reward.png": reward_figure,
+    "epsilon.png": epsilon_figure,
+    "eval.png": eval_figure,
 }
 
 
@@ -402,23 +406,15 @@ def _names(result: RunResult) -> list[str]:
 
 def run_figures(result: RunResult) -> dict[str, Figure]:
     """All figures of a run, by file name, each a Figure of its own."""
-    return {name: _FIGURES[name][2](result) for name in _names(result)}
+    return {name: _FIGURES[name](result) for name in _names(result)}
 
 
 def save_run_figures(result: RunResult, folder) -> None:
-    """Every figure of the run saved as a PNG into ``folder`` (what a run logs under ``figures/``).
-
-    Each is drawn on this process's layout of its kind (:mod:`mcq.plots.figure_layout`), so that
-    the runs after a process's first one skip building the axes and their ticks.
-    """
-    from functools import partial
+    """Every figure of the run saved as a PNG into ``folder`` (what a run logs under ``figures/``)."""
     from pathlib import Path
 
     for name in _names(result):
-        key, build, draw = _FIGURES[name]
-        k = key(result)
-        with reused((name, k), partial(build, *k)) as layout:
-            draw(result, layout).savefig(Path(folder, name), pil_kwargs=PNG_OPTIONS)
+        _FIGURES[name](result).savefig(Path(folder, name), pil_kwargs=PNG_OPTIONS)
 
 
 def _bins(s) -> str:

@@ -18,6 +18,7 @@ from datetime import datetime
 import optuna
 from optuna.trial import TrialState
 
+from mcq.config.masking import masked
 from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
@@ -122,7 +123,7 @@ def run_study(
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
                 stack.enter_context(tracker)
-                echo(f"mcq.study: MLflow parent run {tracker.run_id} at {settings.tracking.uri}")
+                echo(f"mcq.study: MLflow parent run {tracker.run_id} at {masked(settings.tracking.uri)}")
 
         try:
             if counted(study) < defn.n_trials:
@@ -152,5 +153,5 @@ def run_study(
             echo("mcq.study: finished trials are kept: re-run the same command to resume")
             raise interrupted
     if tracker is not None:
-        echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {settings.tracking.uri}")
+        echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {masked(settings.tracking.uri)}")
     return 0 if counted(study) >= defn.n_trials else 1

@@ -23,6 +23,7 @@ import sqlalchemy
 from optuna.exceptions import ExperimentalWarning
 from sqlalchemy.engine import make_url
 
+from mcq.config.masking import masked
 from mcq.core.settings import ConfigError
 from mcq.tracking.store import mlflow_uri
 
@@ -68,8 +69,8 @@ def sqlite_path(url: str) -> Path | None:
 
 
 def shown_url(url: str) -> str:
-    """The URL (one :func:`resolve_url` accepted) with any password masked, for messages and MLflow."""
-    return make_url(url).render_as_string(hide_password=True)
+    """The URL with any password masked, for messages and MLflow."""
+    return masked(url)
 
 
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import mcq
+from mcq.config.masking import masked
 from mcq.core.metrics import result_eval_metrics, summary_metrics, window_stats
 from mcq.core.result import RunResult
 from mcq.core.settings import Settings, TrackingSettings, flatten
@@ -209,7 +210,7 @@ def result_record(result: RunResult, wall_seconds: float, folder: Path, figures:
 
     import yaml
 
-    (folder / "config.yaml").write_text(yaml.safe_dump(s.to_dict(), sort_keys=False))
+    (folder / "config.yaml").write_text(masked(yaml.safe_dump(s.to_dict(), sort_keys=False)))
     write_episodes(result, folder / "episodes.npz")
     write_q_table(result, folder / "q_table.npz")
     write_trajectories(result, folder / "trajectories.npz")
@@ -271,10 +272,11 @@ class RunTracker:
             exp = experiment_id(self.client, tracking.experiment, tracking.uri)
             try:
                 with deferred():  # a run never exists without its params
+                    tags = {k: masked(str(v)) for k, v in tags.items()}
                     self.run = self.client.create_run(exp, run_name=name, tags=tags, start_time=start_time)
                     self.run_id = self.run.info.run_id
                     # One call: MlflowClient.log_batch splits a list into the store's limits itself.
-                    items = [Param(k, _param_value(v)) for k, v in flatten(params).items()]
+                    items = [Param(k, masked(_param_value(v))) for k, v in flatten(params).items()]
                     with faults(self.uri, self.run_id):  # the line names the run that now exists
                         self.client.log_batch(self.run_id, params=items)
             except BaseException as exc:
@@ -312,7 +314,7 @@ class RunTracker:
                 return True
             try:
                 if tag is not None and not store_failed:
-                    self.client.set_tag(self.run_id, *tag)
+                    self.client.set_tag(self.run_id, tag[0], masked(tag[1]))
                 self.client.set_terminated(self.run_id, status=status)
             except Exception:
                 return False
@@ -332,7 +334,7 @@ class RunTracker:
         from mlflow.entities import RunTag
 
         with faults(self.uri, self.run_id):
-            self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+            self.client.log_batch(self.run_id, tags=[RunTag(k, masked(str(v))) for k, v in tags.items()])
 
     def log_artifacts(self, local_dir: str | Path, artifact_path: str | None = None) -> None:
         """The files of ``local_dir``, through the run's artifact repository (MLflow's own, for

@@ -16,8 +16,9 @@ its caller:
   first runs at once collide (``duplicate column name``), and an interrupted creation leaves
   a file no later run can open. Here creation holds a lock file beside the database (MLflow's
   own ``ExclusiveFileLock``), builds the schema in a file aside and moves it into place, so a
-  store is either absent or whole. While mcq writes to it, the file is in SQLite's WAL mode,
-  for a sweep's workers that write to it at once (:func:`_write_ahead`, :func:`release`).
+  store is either absent or whole. It stays in SQLite's default rollback-journal mode, so the
+  ``.db`` file alone is always the whole store (to copy, or to read from a read-only folder).
+- **One client per URI and process**, safe to inherit through a fork (:func:`mlflow_client`).
 - **Orphans.** A run records its host and process (:func:`process_tags`). A process killed
   by SIGKILL cannot end its run; the next command that opens the store marks as KILLED every
   RUNNING run of this host whose process no longer exists, with a tag saying why.
@@ -25,7 +26,6 @@ its caller:
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import functools
 import importlib.util
@@ -39,6 +39,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from urllib.parse import urlparse
 
+from mcq.config.masking import masked
+
 __all__ = [
     "StoreError",
     "open_store",
@@ -50,7 +52,6 @@ __all__ = [
     "sqlite_path",
     "artifact_root",
     "mlflow_uri",
-    "release",
     "HOST_TAG",
     "PID_TAG",
     "KILLED_REASON_TAG",
@@ -76,8 +77,6 @@ CONNECT_TIMEOUT_SECONDS = 5
 """Connect timeout of the one-shot database probe (MySQL, SQL Server; PostgreSQL reads PGCONNECT_TIMEOUT)."""
 
 SQLITE_HEADER = b"SQLite format 3\x00"
-WAL_SWITCH_SECONDS = 0.2
-"""How long the switch of an existing SQLite store to WAL mode waits for a process using it."""
 DATABASES = ("postgresql", "mysql", "mssql")
 SCHEMES = "sqlite:///<file>, postgresql://..., mysql://..., mssql://..., http(s)://<server>, file:<folder>"
 DRIVER_PACKAGE = {"psycopg2": "psycopg2-binary", "psycopg": "psycopg[binary]", "pymysql": "pymysql"}
@@ -87,7 +86,7 @@ class StoreError(Exception):
     """A tracking store that cannot be used, said in one line; ``exit_code`` is 2 or 1."""
 
     def __init__(self, uri: str, problem: str, remedy: str, exit_code: int = EXIT_STORE_DOWN):
-        super().__init__(f"tracking.uri={uri}: {problem}; {remedy}")
+        super().__init__(masked(f"tracking.uri={uri}: {problem}; {remedy}"))
         self.uri, self.problem, self.remedy, self.exit_code = uri, problem, remedy, exit_code
 
 
@@ -96,8 +95,6 @@ def _stderr(message: str) -> None:
 
 
 _opened: set[str] = set()
-_written: set[Path] = set()
-"""The SQLite stores this process has put in WAL mode, which :func:`release` puts back."""
 
 
 def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = True):
@@ -116,8 +113,6 @@ def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = T
     with faults(uri):
         if first:
             _check(uri, target, echo, create)
-        from mcq.tracking.client import mlflow_client
-
         client = mlflow_client(target)  # one per URI and process: building one costs ~25 ms
         if first:
             client.search_experiments(max_results=1)  # a remote store answers only when asked
@@ -201,11 +196,9 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
     try:
         if path.exists() and path.stat().st_size > 0:
             _check_sqlite_file(uri, path)
-            _write_ahead(path)
             return
         echo(f"mcq: creating the MLflow store {shown} (its first run; this takes a few seconds)")
         _create_sqlite(path.resolve())
-        _write_ahead(path)
     finally:
         lock.__exit__(None, None, None)
 
@@ -255,7 +248,6 @@ def _create_sqlite(path: Path) -> None:
     try:
         store = SqlAlchemyStore(aside_uri, artifact_root(f"sqlite:///{path}"))
         store.engine.dispose()
-        SqlAlchemyStore._engine_map.pop(aside_uri, None)
         _fsync(aside)
         os.replace(aside, path)
         _fsync(path.parent)
@@ -270,62 +262,6 @@ def _fsync(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-def release() -> None:
-    """Close this process's connections to its stores, and put its SQLite stores back at rest.
-
-    Every mcq process calls it as it ends (an exit handler; forked children explicitly, since
-    they end by ``os._exit``). A store goes back to SQLite's rollback journal unless another
-    process still uses it (then the last one does): at rest the ``.db`` file alone is the whole
-    store, which a copy or a reader in a read-only folder needs (a WAL database is read
-    through a ``-shm`` file beside it, which such a folder cannot hold).
-    """
-    from mcq.tracking.client import close_connections
-
-    close_connections()
-    while _written:
-        path = _written.pop()
-        if path.exists():
-            _journal(path, "DELETE")
-
-
-def _write_ahead(path: Path) -> None:
-    """Put the SQLite file in WAL mode while mcq writes to it (a property of the file).
-
-    A sweep's workers write to one store at once. In SQLite's default rollback-journal mode
-    every commit creates, syncs and deletes a journal (about 1.2 ms here, against 0.26 ms
-    with WAL) and a writer blocks the other's reads; MLflow commits about 15 times a run, so
-    the 128 jobs of ``exp1 seeds=8`` took 14.4 s in rollback mode and 11.8 s in WAL mode
-    (and 21 against 18 CPU s). Commits stay fully synced. WAL needs the processes on one
-    machine (shared memory beside the file), which a SQLite store already does; many machines
-    share a tracking server instead (README, "Many machines").
-
-    A store is switched when a process first opens it, and back when the last one using it
-    ends (:func:`release`); one that another process holds in a transaction at that moment
-    stays as it is and works the same, only slower.
-    """
-    _release_at_exit()
-    _written.add(path.resolve())
-    _journal(path, "WAL")
-
-
-@functools.cache
-def _release_at_exit() -> None:
-    atexit.register(release)
-
-
-def _journal(path: Path, mode: str) -> None:
-    import sqlite3
-
-    try:
-        conn = sqlite3.connect(path, timeout=WAL_SWITCH_SECONDS)
-        try:
-            conn.execute(f"PRAGMA journal_mode={mode}")
-        finally:
-            conn.close()
-    except sqlite3.Error:
-        pass  # in use by another process, or a file MLflow will refuse in its own words next
 
 
 def _probe_database(uri: str, target: str) -> None:
@@ -503,3 +439,44 @@ def end_orphans(client) -> list[str]:
         token = page.token
         if not token:
             return ended
+
+
+_SQL_STORES = (
+    ("mlflow.store.tracking.sqlalchemy_store", "SqlAlchemyStore"),
+    ("mlflow.store.model_registry.sqlalchemy_store", "SqlAlchemyStore"),
+    ("mlflow.store.jobs.sqlalchemy_store", "SqlAlchemyJobStore"),
+)
+
+
+@functools.cache
+def mlflow_client(uri: str):
+    """The process's one ``MlflowClient`` for ``uri`` (imports MLflow on the first call).
+
+    Building one resolves its URI and its tracking, tracing and registry clients anew (about
+    25 ms), and a process's runs (a sweep worker's jobs, a study's trials) all log to one store.
+    The client keeps no per-run state (mcq never uses MLflow's active run), so one is shared.
+    """
+    from mlflow.tracking import MlflowClient
+
+    _register_fork_hook()
+    return MlflowClient(tracking_uri=uri)
+
+
+@functools.cache
+def _register_fork_hook() -> None:
+    if hasattr(os, "register_at_fork"):
+        os.register_at_fork(after_in_child=_drop_inherited_connections)
+
+
+def _drop_inherited_connections() -> None:
+    """In a forked child, SQLAlchemy's rule for a fork: every inherited engine gets a new pool,
+    the parent's connections left open to the parent (``Engine.dispose(close=False)``).
+
+    A process that has logged already (a test, a notebook) may fork a sweep's workers. MLflow
+    keeps one engine per database URI in ``SqlAlchemyStore._engine_map``, a private name: the
+    ``mlflow`` bound in pyproject.toml pins the major version this was checked on.
+    """
+    for module, name in _SQL_STORES:
+        store = getattr(sys.modules.get(module), name, None)
+        for engine in list(getattr(store, "_engine_map", {}).values()):
+            engine.dispose(close=False)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 import time
 
+from mcq.config.masking import masked
 from mcq.config.schema import settings_from_dict
 from mcq.core.metrics import summary_metrics
 from mcq.core.settings import Settings
@@ -118,9 +119,10 @@ def _report(result, summary, run_id, settings, echo, ui_hint=True, varying="", e
         f"{result.steps_total} steps in {result.train_seconds:.2f} s"
     )
     if run_id:
-        echo(f"mcq: MLflow run {run_id} in experiment '{s.tracking.experiment}' at {s.tracking.uri}")
+        uri = masked(s.tracking.uri)
+        echo(f"mcq: MLflow run {run_id} in experiment '{s.tracking.experiment}' at {uri}")
         if ui_hint:
-            echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {s.tracking.uri}")
+            echo(f"mcq: open the UI with: mlflow ui --backend-store-uri {uri}")
             if experiment_id is not None:  # MLflow 3 opens an experiment on its GenAI page; this is its runs table
                 from mcq.tracking.experiment_notes import runs_link
 

@@ -17,6 +17,7 @@ import pytest
 from lifecycle_support import (
     LONG_RUN,
     catches_sigterm,
+    command,
     copy_store,
     metric_count,
     runs,
@@ -311,18 +312,12 @@ def _journal_mode(db) -> str:
         conn.close()
 
 
-def test_a_store_is_in_wal_mode_while_it_is_written_and_back_at_rest_after(tmp_path, template):
+def test_a_store_written_by_a_sweep_is_whole_in_its_one_file(tmp_path, template):
+    """The two workers of a sweep commit into one SQLite file; it stays in the rollback journal,
+    so nothing beside ``mlflow.db`` is needed to copy or read it."""
     db = copy_store(template, tmp_path)
-    conn = sqlite3.connect(db)
-    conn.execute("PRAGMA journal_mode=DELETE")
-    conn.close()
+    done = command(tmp_path, "-m", "run.seed=0,1", "run.max_episodes=5", "tracking.figures=false")
+    assert done.returncode == 0, done.stderr
+    assert [s for _, s in runs(db)] == ["FINISHED", "FINISHED"]
     assert _journal_mode(db) == "delete"
-    uri = f"sqlite:///{db}"
-    with RunTracker(TrackingSettings(uri=uri), "wal", {}, {}) as tracker:
-        tracker.log_metrics({"m": 1.0})
-    assert _journal_mode(db) == "wal"  # a sweep's workers commit into one file at once
-    from mcq.tracking.store import release
-
-    release()  # what every mcq process does as it ends
-    assert not list(tmp_path.glob("*.db-wal")) and _journal_mode(db) == "delete"
-    assert [s for _, s in runs(db)] == ["FINISHED"]
+    assert not list(tmp_path.glob("mlflow.db-*"))

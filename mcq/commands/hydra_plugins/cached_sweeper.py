@@ -31,6 +31,7 @@ import copy
 import pickle
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
@@ -112,9 +113,26 @@ class CachedSweeper(Sweeper):
         loader = CachedSweepConfigLoader(hydra_context.config_loader.get_search_path())
         context = HydraContext(config_loader=loader, callbacks=hydra_context.callbacks)
         self.basic.setup(hydra_context=context, task_function=task_function, config=config)
+        launch, saved = self.basic.launcher.launch, Path(str(config.hydra.sweep.dir)) / "multirun.yaml"
+
+        def masked_then_launch(*args, **kwargs):
+            _mask_file(saved)  # written by the basic sweeper just before its first launch
+            return launch(*args, **kwargs)
+
+        self.basic.launcher.launch = masked_then_launch
 
     def sweep(self, arguments: list[str]) -> Any:
         return self.basic.sweep(arguments)
+
+
+def _mask_file(path: Path) -> None:
+    """Passwords in the URIs of a file Hydra wrote (the sweep's ``multirun.yaml``) masked."""
+    from mcq.config.masking import masked
+
+    if path.exists():
+        text = path.read_text()
+        if masked(text) != text:
+            path.write_text(masked(text))
 
 
 @dataclass
