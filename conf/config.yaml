@@ -1,5 +1,5 @@
 # Root config of one training run. Every key, its type, default and range is declared once,
-# in the schema (mcq/settings.py, registered by it as schema/run); the groups below only choose values.
+# in the schema (mcq/core/settings.py, registered by mcq/config/schema.py as schema/run); the groups below only choose values.
 defaults:
   - schema: run
   - env: mountain_car

@@ -51,7 +51,7 @@ hydra:
         python -m mcq.study study=paper_grid modality=fm0
         python -m mcq.study study=tuned 'study.compare=[fm0,fm1,fm2,fm3,fm4]'
     footer: |
-      A study file's keys are described in README.md (Studies); the run's keys in mcq/settings.py.
+      A study file's keys are described in README.md (Studies); the run's keys in mcq/core/settings.py.
       Related commands: python -m mcq --help, python -m mcq.report --help. Hydra's own flags: --hydra-help.
     template: |
       ${hydra.help.header}

@@ -1,4 +1,4 @@
-# Greedy evaluation during training, at the schema's defaults (mcq/settings.py, EvalSettings):
+# Greedy evaluation during training, at the schema's defaults (mcq/core/settings.py, EvalSettings):
 # every 100 episodes the current table is played greedily, without learning or exploring, from
 # the same 100 start states for every agent and seed; 0.9 of them reaching the goal three
 # evaluations in a row is a robust solve. The defaults cost 0.4-0.85x the training time

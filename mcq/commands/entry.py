@@ -50,6 +50,9 @@ class App:
     """Registers the command's own schema in Hydra's ConfigStore (the run's is always there)."""
     one_job: str = "this command runs one job"
     """Why ``-m`` and sweep values are refused (a command without :attr:`multirun`)."""
+    end_orphans: Callable[[], list[str]] | None = None
+    """After an interrupt that ended no run itself: the runs of the command's workers that were
+    killed outright (a launcher that kills its workers, as joblib's does), ended KILLED; their ids."""
 
 
 OPTION_NOTES: dict[str, dict[str, str]] = {}
@@ -114,6 +117,9 @@ def run(app: App, argv: list[str] | None = None) -> int:
         signals.install()  # before Hydra's and MLflow's imports: SIGTERM too becomes an exception
         code = _run(app, argv)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (signals.Terminated)
+        if app.end_orphans is not None and not getattr(exc, "killed_runs", None):
+            with signals.deferred():
+                exc.killed_runs = app.end_orphans()
         code = signals.interrupted(exc, app.prog)
     finally:
         if entry_point:

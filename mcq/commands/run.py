@@ -25,7 +25,27 @@ def validate(cfg) -> Settings:
 
     settings = settings_from_config(cfg)
     preflight(settings)
+    if settings.tracking.enabled:
+        _STORES.add(settings.tracking.uri)
     return settings
+
+
+_STORES: set[str] = set()
+"""The stores the command's jobs log to (every job is validated here first)."""
+
+
+def _end_orphans() -> list[str]:
+    """The runs of the command's workers killed outright, ended KILLED (:attr:`App.end_orphans`)."""
+    from mcq.tracking.store import StoreError, open_store, orphans_ended
+
+    ended = []
+    for uri in sorted(_STORES):
+        try:
+            open_store(uri, echo=lambda _: None, create=False)
+        except StoreError:  # no store yet, or one that fails: nothing to end
+            continue
+        ended += orphans_ended(uri)
+    return ended
 
 
 def _job(settings: Settings) -> dict:
@@ -34,7 +54,10 @@ def _job(settings: Settings) -> dict:
     from hydra.types import RunMode
 
     from mcq.commands.sweep_summary import swept_overrides
+    from mcq.processes.signals import install
     from mcq.tracking.tracked_run import tracked_run
+
+    install()  # SIGTERM as an exception in a launcher's fresh worker too (joblib), as in this command
 
     multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
     # Jobs side by side (every launcher but basic) would draw their bars over each other on one
@@ -66,6 +89,7 @@ APP = App(
     job=_job,
     multirun=True,
     overlays=("experiment",),
+    end_orphans=_end_orphans,
 )
 
 

@@ -47,6 +47,7 @@ __all__ = [
     "faults",
     "describe",
     "end_orphans",
+    "orphans_ended",
     "process_tags",
     "killed_reason",
     "sqlite_path",
@@ -95,6 +96,8 @@ def _stderr(message: str) -> None:
 
 
 _opened: set[str] = set()
+_orphans: dict[str, list[str]] = {}
+"""The runs :func:`end_orphans` ended when this process first opened each store."""
 
 
 def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = True):
@@ -106,8 +109,9 @@ def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = T
     """
     for key, value in BOUNDS.items():
         os.environ.setdefault(key, value)
-    # MLflow's "Creating initial MLflow database tables..." lines: mcq says it in its own words
-    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    # MLflow's "Creating initial MLflow database tables..." lines, and its tracebacks of a failed
+    # database call (a full disk: 45 lines): mcq says each in its own one line (StoreError)
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     target = mlflow_uri(uri)
     first = target not in _opened
     with faults(uri):
@@ -116,9 +120,14 @@ def open_store(uri: str, echo: Callable[[str], None] = _stderr, create: bool = T
         client = mlflow_client(target)  # one per URI and process: building one costs ~25 ms
         if first:
             client.search_experiments(max_results=1)  # a remote store answers only when asked
-            end_orphans(client)
+            _orphans[target] = end_orphans(client)
     _opened.add(target)
     return client
+
+
+def orphans_ended(uri: str) -> list[str]:
+    """The ids of the runs this process marked KILLED as it first opened ``uri`` (their process was gone)."""
+    return _orphans.get(mlflow_uri(uri), [])
 
 
 def mlflow_uri(uri: str) -> str:

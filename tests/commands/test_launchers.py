@@ -9,7 +9,17 @@ import time
 
 import pytest
 from hydra import compose, initialize_config_dir
-from lifecycle_support import LONG_RUN, copy_store, runs, signal_and_wait, start, stop, wait_for
+from lifecycle_support import (
+    LONG_RUN,
+    command,
+    copy_store,
+    runs,
+    session_processes,
+    signal_and_wait,
+    start,
+    stop,
+    wait_for,
+)
 from mlflow.tracking import MlflowClient
 
 from mcq.commands.run import main
@@ -114,3 +124,49 @@ def test_a_signal_ends_every_workers_run_killed_and_leaves_no_worker(tmp_path, m
     assert all(r in err for r in killed) and "marked KILLED in MLflow" in err
     with pytest.raises(ProcessLookupError):  # no worker outlived the launcher
         os.killpg(proc.pid, 0)
+
+
+@pytest.mark.parametrize(
+    "launcher, head",
+    [
+        (
+            "forked",
+            "mcq: error: job 0 (run.seed=0 run.max_episodes=5 tracking.enabled=False) failed: FileNotFoundError",
+        ),
+        ("basic", "mcq: error: the sweep's launcher failed: FileNotFoundError"),
+    ],
+)
+def test_a_job_that_fails_by_an_error_stops_the_sweep_with_one_line_naming_it(tmp_path, launcher, head):
+    """Not bad input and not a store fault: a job whose output folder cannot be made."""
+    done = command(
+        tmp_path,
+        "-m",
+        "run.seed=0,1,2",
+        "run.max_episodes=5",
+        "tracking.enabled=false",
+        "hydra.sweep.subdir=/proc/mcq-${hydra.job.num}",  # no folder can be made in /proc
+        f"hydra/launcher={launcher}",
+    )
+    assert done.returncode == 1, done.stderr
+    [line] = done.stderr.strip().splitlines()
+    assert line.startswith(head) and line.endswith("No such file or directory: '/proc/mcq-0'")
+
+
+@pytest.mark.slow
+def test_sigterm_to_a_joblib_sweep_ends_its_workers_runs_killed(tmp_path, mlflow_template):
+    """joblib kills its workers outright when the command is interrupted; the command then ends
+    their runs KILLED itself and names them, and no process outlives it."""
+    db = copy_store(mlflow_template, tmp_path)
+    proc = start(tmp_path, "-m", "hydra/launcher=joblib", "run.seed=0,1", *LONG_RUN)
+    try:
+        wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING", "RUNNING"], proc=proc)
+        os.kill(proc.pid, signal.SIGTERM)  # the command alone, as kill or a scheduler would
+        _, err = proc.communicate(timeout=120)
+    finally:
+        stop(proc)
+    assert proc.returncode == 143, err
+    ids = [r for r, _ in runs(db)]
+    assert [s for _, s in runs(db)] == ["KILLED", "KILLED"]
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("mcq: interrupted by SIGTERM; run ") and all(i in last for i in ids)
+    wait_for(lambda: session_processes(proc.pid) == [], timeout=60)

@@ -17,7 +17,7 @@ import time
 
 import pytest
 import server_support
-from lifecycle_support import command, env, stop, wait_for
+from lifecycle_support import LONG_RUN, command, copy_store, env, runs, stop, wait_for
 
 from mcq.tracking.store import StoreError, mlflow_uri, open_store
 
@@ -210,3 +210,22 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
     client = open_store(f"sqlite:///{backend}")
     got = client.get_run(run_id)
     assert got.info.status == "KILLED" and f"process {run.pid} " in got.data.tags[KILLED_REASON_TAG]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="mounts a small tmpfs: needs root")
+def test_the_disk_filling_mid_run_is_one_line_and_the_run_ends_failed(tmp_path, template_db):
+    """A store on a 3 MB file system that a long run's live series fill: the training stops at
+    its next report, the command says so in one line with exit code 1, and the run is FAILED."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)], check=True)
+    try:
+        db = copy_store(template_db, disk)
+        done = command(disk, *LONG_RUN, timeout=600)
+        statuses = [s for _, s in runs(db)]
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+    assert done.returncode == 1, done.stderr
+    [line] = done.stderr.strip().splitlines()
+    assert line.startswith("mcq: error: tracking.uri=sqlite:///mlflow.db: ") and "disk is full" in line
+    assert statuses == ["FAILED"]

@@ -15,7 +15,7 @@ header: |
     python -m mcq -m 'run.seed=range(0,5)'
     python -m mcq -m +experiment=exp3          # a paper experiment (an overlay: needs -m and +)
 footer: |
-  Every key, its type, default and range is declared in mcq/settings.py.
+  Every key, its type, default and range is declared in mcq/core/settings.py.
   Related commands: python -m mcq.study --help, python -m mcq.report --help.
   Hydra's own flags: --hydra-help.
 template: |

@@ -115,14 +115,38 @@ class CachedSweeper(Sweeper):
         self.basic.setup(hydra_context=context, task_function=task_function, config=config)
         launch, saved = self.basic.launcher.launch, Path(str(config.hydra.sweep.dir)) / "multirun.yaml"
 
-        def masked_then_launch(*args, **kwargs):
+        def launch_checked(*args, **kwargs):
             _mask_file(saved)  # written by the basic sweeper just before its first launch
-            return launch(*args, **kwargs)
+            try:
+                results = launch(*args, **kwargs)
+            except Exception as exc:  # the launcher's own work (a job's output folder, its pool)
+                _stop(f"the sweep's launcher failed: {type(exc).__name__}: {exc}")
+            _stop_at_a_failed_job(results, kwargs.get("initial_job_idx", args[1] if len(args) > 1 else 0))
+            return results
 
-        self.basic.launcher.launch = masked_then_launch
+        self.basic.launcher.launch = launch_checked
 
     def sweep(self, arguments: list[str]) -> Any:
         return self.basic.sweep(arguments)
+
+
+def _stop_at_a_failed_job(results, first: int) -> None:
+    """A job that failed by an error (not bad input or a store fault, which stop the sweep in
+    their own words) ends the sweep with one line naming the job and the error, exit code 1.
+
+    Hydra's basic sweeper would re-raise the job's error with a traceback instead.
+    """
+    for i, ret in enumerate(results):
+        if ret is not None and ret.status.name == "FAILED":
+            exc = ret._return_value  # Hydra's return_value raises it
+            _stop(f"job {first + i} ({' '.join(ret.overrides or [])}) failed: {type(exc).__name__}: {exc}")
+
+
+def _stop(what: str) -> None:
+    from mcq.commands.entry import EXIT_FAILED, JobFailure
+    from mcq.config.masking import masked
+
+    raise JobFailure(EXIT_FAILED, masked("mcq: error: " + " ".join(what.split())))
 
 
 def _mask_file(path: Path) -> None:

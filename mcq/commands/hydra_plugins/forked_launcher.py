@@ -233,10 +233,14 @@ def _interrupt(signum: int, killed: list[str]) -> KeyboardInterrupt:
     return exc
 
 
-def _died(job, exitcode) -> JobReturn:
-    ret = JobReturn(overrides=list(job[1]), status=JobStatus.FAILED)
-    ret._return_value = RuntimeError(f"the worker running job {job[0]} ended with exit code {exitcode}")
+def _failed(overrides, exc: BaseException) -> JobReturn:
+    ret = JobReturn(overrides=list(overrides), status=JobStatus.FAILED)
+    ret.return_value = exc
     return ret
+
+
+def _died(job, exitcode) -> JobReturn:
+    return _failed(job[1], RuntimeError(f"the worker running job {job[0]} ended with exit code {exitcode}"))
 
 
 def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
@@ -251,6 +255,8 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
             except SystemExit as exc:
                 conn.send(("exit", exc))
                 return
+            except Exception as exc:  # outside the task (its output folder, Hydra's set-up): the job failed
+                ret = _failed(job[1], exc)
             finally:
                 for stream in (sys.stdout, sys.stderr):
                     stream.flush()
