@@ -7,14 +7,23 @@ each and the two engines cannot drift apart. The random draws come in the refere
 from the two generators passed in: per episode one ``uniform`` of the environment's stream,
 per step one ``random()`` of the agent's and, only when it explores, one ``integers(0, 3)``.
 
-The loop is resumable: it runs from a carried ``(episode, streak, epsilon)`` up to a stop
-episode and returns the carry, so that a caller can take Q-table snapshots and report
-progress between calls. It knows nothing of settings objects, Hydra, MLflow or files.
+The loop is resumable: it runs from a carried :class:`Carry` up to a stop episode and returns
+the new one, so that a caller can take Q-table snapshots and report progress between calls.
+It knows nothing of settings objects, Hydra, MLflow or files.
+
+Its inputs and outputs are grouped in the named tuples below, built by name by the caller, so
+that what a value means is its field's name, not its place in a tuple. numba compiles a named
+tuple as a plain tuple of its fields' types and resolves a field read at compile time, so the
+compiled loop is what it would be with plain tuples; only typing the arguments of a call costs
+more (numba types a named tuple in Python: about 15 us a call, against a chunk's milliseconds).
+numba takes no dataclass. A field's type is its value's, unchecked, on each call: the dtypes
+given in the comments keep one compiled, cached signature (another dtype would compile another).
 """
 
 from __future__ import annotations
 
 import os
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -29,7 +38,98 @@ from mcq.core.q_learning import greedy_action, greedy_lookup, td_target, td_upda
 from mcq.core.q_table import N_ACTIONS, table_grow, table_slot
 from mcq.core.stop_rule import next_streak
 
-__all__ = ["REWARD", "run_episodes", "evaluate_greedy", "refresh_cache"]
+__all__ = [
+    "REWARD",
+    "Grid",
+    "Table",
+    "Agent",
+    "Limits",
+    "Carry",
+    "Episodes",
+    "Record",
+    "run_episodes",
+    "evaluate_greedy",
+    "refresh_cache",
+]
+
+
+class Grid(NamedTuple):
+    """What the agent observes: the channels, and the arrays of their :class:`~mcq.core.discretizer.UniformGrid`."""
+
+    ids: np.ndarray  # int64 (D,), positions in mcq.core.channels.CHANNELS (mcq.core.channels.channel_ids)
+    low: np.ndarray  # float64 (D,)
+    bins: np.ndarray  # int64 (D,)
+    edges: np.ndarray  # float64 (D, max(bins) - 1)
+    scale: np.ndarray  # float64 (D,)
+
+
+class Table(NamedTuple):
+    """The arrays and parameters of a :class:`~mcq.core.q_table.QTable`, which owns them.
+
+    The kernel writes into ``values``, ``visited`` and ``count``, and replaces ``keys`` and
+    ``values`` when a sparse table grows: it returns the arrays the owner must keep.
+    """
+
+    dense: bool
+    keys: np.ndarray  # int64 (capacity,) of a sparse table; empty when dense
+    values: np.ndarray  # float64 (rows, 3)
+    visited: np.ndarray  # uint8 (n_states,) of a dense table; empty when sparse
+    count: np.ndarray  # int64 (1,), the states seen
+    key: np.uint64  # the run's key of the initial values
+    q_low: float
+    q_high: float
+
+
+class Agent(NamedTuple):
+    """The learning rule's parameters (:mod:`mcq.core.q_learning`, :mod:`mcq.core.exploration`)."""
+
+    alpha: float
+    gamma: float
+    goal_reward: float
+    epsilon_decay: float
+    epsilon_min: float
+
+
+class Limits(NamedTuple):
+    """When episodes and the loop end, and which episodes' trajectories are kept (int64 each)."""
+
+    max_steps: np.int64  # steps of an episode at most
+    record_every: np.int64  # every k-th episode's trajectory is kept
+    wins_to_solve: np.int64  # the streak of won episodes that stops the loop
+    max_episodes: np.int64  # the run's last episode
+    keep_at: np.int64  # an episode kept as if it were the last (an evaluation may stop the run after it); 0: none
+
+
+class Carry(NamedTuple):
+    """The loop's state between two calls: after ``episode`` episodes (0 before the first)."""
+
+    episode: np.int64
+    streak: np.int64  # won episodes in a row
+    epsilon: float  # the next episode's
+
+
+class Episodes(NamedTuple):
+    """Per-episode results, indexed by episode - 1 and sized for ``max_episodes``; the kernel fills them in."""
+
+    rewards: np.ndarray  # float64
+    lengths: np.ndarray  # int64
+    won: np.ndarray  # bool
+    epsilons: np.ndarray  # float64, the epsilon each episode used
+
+
+class Record(NamedTuple):
+    """Kept trajectories, episode after episode: each one's positions, velocities and actions.
+
+    An episode of n steps has n + 1 rows: the observation before each step with the action taken
+    from it, then the last observation with action -1.
+    """
+
+    episode_numbers: np.ndarray  # int64 (kept,)
+    episode_rows: np.ndarray  # int64 (kept,), rows of each kept episode
+    x: np.ndarray  # float32 (rows,)
+    v: np.ndarray  # float32 (rows,)
+    action: np.ndarray  # int8 (rows,)
+
 
 REWARD = STEP_REWARD
 
@@ -58,41 +158,42 @@ def _row(dense, keys, values, visited, count, state, key, q_low, q_high):
 
 @njit(cache=True, nogil=True)
 def run_episodes(env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record):
-    """Train from the carried state until ``stop_episode``, the solve or ``max_episodes``.
+    """Train from ``carry`` until ``stop_episode``, the solve or ``limits.max_episodes``.
 
     Args:
         env_rng, agent_rng: ``numpy.random.Generator`` of the environment and the agent.
-        grid: ``(ids, low, bins, edges, scale)``: channel ids and the uniform grid's arrays.
-        table: ``(dense, keys, values, visited, count, key, q_low, q_high)`` of the Q-table.
-        agent: ``(alpha, gamma, goal_reward, epsilon_decay, epsilon_min)``.
-        limits: ``(max_steps, record_every, wins_to_solve, max_episodes, keep_at)``: the streak that
-            stops the loop, and an episode whose trajectory is kept as if it were the last (one
-            after which an evaluation may stop the run; 0 for none).
-        carry: ``(episode, streak, epsilon)`` after the episodes already run.
+        grid: the :class:`Grid`. table: the :class:`Table`, learned into.
+        agent: the :class:`Agent`. limits: the :class:`Limits`.
+        carry: the :class:`Carry` after the episodes already run.
         stop_episode: last episode number this call may run.
-        episodes: ``(rewards, lengths, won, epsilons)``, indexed by episode - 1, filled in.
-        record: ``(episode_numbers, episode_rows, x, v, action)`` buffers for this call's
-            kept trajectories; they must hold (kept episodes + 1) * (max_steps + 1) rows.
+        episodes: the :class:`Episodes`, filled in for the episodes this call runs.
+        record: :class:`Record` buffers for this call's kept trajectories; they must hold
+            (kept episodes + 1) * (max_steps + 1) rows.
 
     Returns:
-        ``(carry, keys, values, n_kept, n_rows)``: the new carry, the table's arrays (new ones
-        when a sparse table grew) and how much of the record buffers was filled.
+        ``(carry, keys, values, n_kept, n_rows)``: the new :class:`Carry`, the table's arrays (new
+        ones when a sparse table grew) and how much of the record buffers was filled.
     """
-    if table[0]:  # one loop, compiled once per storage
+    if table.dense:  # one loop, compiled once per storage
         return _episodes(True, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record)
     return _episodes(False, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record)
 
 
 @njit(nogil=True, inline="always")
 def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop_episode, episodes, record):
-    """The loop of :func:`run_episodes`, with the storage ``dense`` a compile-time constant."""
-    ids, low, bins, edges, scale = grid
-    _, keys, values, visited, count, key, q_low, q_high = table
-    alpha, gamma, goal_reward, epsilon_decay, epsilon_min = agent
-    max_steps, record_every, wins_to_solve, max_episodes, keep_at = limits
-    episode, streak, epsilon = carry
-    rewards, lengths, won, epsilons = episodes
-    rec_episode, rec_rows, rec_x, rec_v, rec_action = record
+    """The loop of :func:`run_episodes`, with the storage ``dense`` a compile-time constant (not ``table.dense``)."""
+    # Every array is bound once: a field read in the loops would take and drop a reference at
+    # each pass (the scalars' reads cost nothing). keys and values are rebound when a sparse
+    # table grows.
+    ids, low, bins, edges, scale = grid.ids, grid.low, grid.bins, grid.edges, grid.scale
+    keys, values, visited, count = table.keys, table.values, table.visited, table.count
+    key, q_low, q_high = table.key, table.q_low, table.q_high
+    rewards, lengths, won, epsilons = episodes.rewards, episodes.lengths, episodes.won, episodes.epsilons
+    rec_episode, rec_rows = record.episode_numbers, record.episode_rows
+    rec_x, rec_v, rec_action = record.x, record.v, record.action
+    max_steps, record_every, wins_to_solve = limits.max_steps, limits.record_every, limits.wins_to_solve
+    max_episodes, keep_at = limits.max_episodes, limits.keep_at
+    episode, streak, epsilon = carry.episode, carry.streak, carry.epsilon
 
     ch = np.empty(ids.shape[0], dtype=np.float64)
     n_kept = 0
@@ -147,8 +248,8 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
                 )
                 if s_next < 0:
                     break
-                target = td_target(values, s_next, REWARD, terminated, gamma, goal_reward)
-                td_update(values, s, action, target, alpha)
+                target = td_target(values, s_next, REWARD, terminated, agent.gamma, agent.goal_reward)
+                td_update(values, s, action, target, agent.alpha)
                 state = nxt
                 s = s_next
                 total += REWARD
@@ -176,8 +277,8 @@ def _episodes(dense, env_rng, agent_rng, grid, table, agent, limits, carry, stop
             rec_rows[n_kept] = row - n_rows
             n_kept += 1
             n_rows = row
-        epsilon = next_epsilon(epsilon, epsilon_decay, epsilon_min)
-    return (episode, streak, epsilon), keys, values, n_kept, n_rows
+        epsilon = next_epsilon(epsilon, agent.epsilon_decay, agent.epsilon_min)
+    return Carry(episode=episode, streak=streak, epsilon=epsilon), keys, values, n_kept, n_rows
 
 
 _greedy_lookup = njit(nogil=True, inline="always")(greedy_lookup.py_func)
@@ -189,9 +290,10 @@ def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
 
     The greedy evaluation of :mod:`mcq.engines.evaluation`: the episode of :func:`run_episodes` without
     exploration, update or insertion (:func:`mcq.core.q_learning.greedy_lookup` reads the table only),
-    from ``starts[i]`` with velocity 0, until the goal or ``max_steps``.
+    from ``starts[i]`` with velocity 0, until the goal or ``max_steps``. ``grid`` is a :class:`Grid`,
+    ``table`` a :class:`Table`.
     """
-    if table[0]:  # as in run_episodes: one loop, compiled once per storage
+    if table.dense:  # as in run_episodes: one loop, compiled once per storage
         _evaluate(True, starts, grid, table, max_steps, won, lengths)
     else:
         _evaluate(False, starts, grid, table, max_steps, won, lengths)
@@ -199,9 +301,9 @@ def evaluate_greedy(starts, grid, table, max_steps, won, lengths):
 
 @njit(nogil=True, inline="always")
 def _evaluate(dense, starts, grid, table, max_steps, won, lengths):
-    """The loop of :func:`evaluate_greedy`, with the storage ``dense`` a compile-time constant."""
-    ids, low, bins, edges, scale = grid
-    _, keys, values, _, _, key, q_low, q_high = table
+    """The loop of :func:`evaluate_greedy`, with the storage ``dense`` a compile-time constant (not ``table.dense``)."""
+    ids, low, bins, edges, scale = grid.ids, grid.low, grid.bins, grid.edges, grid.scale  # bound once, as in _episodes
+    keys, values, key, q_low, q_high = table.keys, table.values, table.key, table.q_low, table.q_high
     ch = np.empty(ids.shape[0], dtype=np.float64)
     for i in range(starts.shape[0]):
         position = starts[i]

@@ -1,9 +1,9 @@
 """The fast engine: the whole training loop in one compiled kernel, bit-identical to the gym engine.
 
-:func:`run_fast` builds the arrays of a run (grid, Q-table, generators, result buffers),
-calls :func:`mcq.core.kernel.run_episodes` in resumable chunks of episodes, and assembles the same
-:class:`~mcq.core.result.RunResult` as :func:`mcq.engines.gym_engine.run_gym`. A chunk ends at every
-snapshot episode (the table is copied between calls) and after at most
+:func:`run_fast` builds the arrays of a run (grid, Q-table, generators, result buffers) into the
+kernel's named tuples, calls :func:`mcq.core.kernel.run_episodes` in resumable chunks of episodes,
+and assembles the same :class:`~mcq.core.result.RunResult` as :func:`mcq.engines.gym_engine.run_gym`.
+A chunk ends at every snapshot episode (the table is copied between calls) and after at most
 :data:`CHUNK_STEPS` steps; a call costs tens of microseconds, so chunking costs no measurable
 throughput. ``progress`` is called between chunks; a caller stops the run by raising there.
 """
@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mcq.core.channels import channel_ids
-from mcq.core.kernel import evaluate_greedy, run_episodes
+from mcq.core.kernel import Agent, Carry, Episodes, Grid, Limits, Record, Table, evaluate_greedy, run_episodes
 from mcq.core.q_table import QTable
 from mcq.core.result import Progress, RunResult, Trajectories
 from mcq.core.seeding import agent_rng, env_rng, q_init_key
@@ -34,26 +34,32 @@ and the progress bar moves."""
 def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = None) -> RunResult:
     """Train one agent in the compiled kernel; ``progress(Progress)`` is called between chunks."""
     s_run, s_agent = settings.run, settings.agent
-    grid = settings.grid()
-    table = QTable(grid.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)
-    grid_args = (channel_ids(settings.modality.channels), grid.low, grid.bins, grid.edges, grid.scale)
-    agent = (
-        float(s_agent.alpha),
-        float(s_agent.gamma),
-        float(s_agent.goal_reward),
-        float(s_agent.epsilon_decay),
-        float(s_agent.epsilon_min),
+    uniform = settings.grid()
+    table = QTable(uniform.n_states, settings.dense_table, q_init_key(s_run.seed), *s_agent.q_init)
+    grid = Grid(
+        ids=channel_ids(settings.modality.channels),
+        low=uniform.low,
+        bins=uniform.bins,
+        edges=uniform.edges,
+        scale=uniform.scale,
+    )
+    agent = Agent(
+        alpha=float(s_agent.alpha),
+        gamma=float(s_agent.gamma),
+        goal_reward=float(s_agent.goal_reward),
+        epsilon_decay=float(s_agent.epsilon_decay),
+        epsilon_min=float(s_agent.epsilon_min),
     )
     max_steps, every, n_max = settings.env.max_episode_steps, s_run.record_every, s_run.max_episodes
     schedule = EvalSchedule(settings.eval, s_run.solve_rule)
     starts = start_positions(settings.eval)
     stop_streak = s_run.wins_to_solve  # NEVER once the streak solved a run whose rule is not 'streak'
     env, rng = env_rng(s_run.seed), agent_rng(s_run.seed)
-    episodes = (
-        np.zeros(n_max, dtype=np.float64),
-        np.zeros(n_max, dtype=np.int64),
-        np.zeros(n_max, dtype=bool),
-        np.zeros(n_max, dtype=np.float64),
+    episodes = Episodes(
+        rewards=np.zeros(n_max, dtype=np.float64),
+        lengths=np.zeros(n_max, dtype=np.int64),
+        won=np.zeros(n_max, dtype=bool),
+        epsilons=np.zeros(n_max, dtype=np.float64),
     )
     snapshot_at = set(s_run.snapshot_episodes)
     chunk = max(1, CHUNK_STEPS // max_steps)
@@ -61,45 +67,63 @@ def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = N
     if schedule.enabled:
         stops = sorted(set(stops) | set(range(settings.eval.every, n_max, settings.eval.every)))
 
-    def table_args():
-        return (table.dense, table.keys, table.values, table.visited, table.count, table.key, table.q_low, table.q_high)
+    def table_args():  # built for each call: a sparse table's keys and values are replaced when it grows
+        return Table(
+            dense=table.dense,
+            keys=table.keys,
+            values=table.values,
+            visited=table.visited,
+            count=table.count,
+            key=table.key,
+            q_low=table.q_low,
+            q_high=table.q_high,
+        )
 
     def evaluate(episode):
         t = time.perf_counter()
         won_e = np.zeros(starts.size, dtype=bool)
         lengths_e = np.zeros(starts.size, dtype=np.int64)
-        evaluate_greedy(starts, grid_args, table_args(), np.int64(max_steps), won_e, lengths_e)
+        evaluate_greedy(starts, grid, table_args(), np.int64(max_steps), won_e, lengths_e)
         schedule.add(episode, won_e, lengths_e, time.perf_counter() - t)
 
     def call(carry, stop, keep_at=0):
-        e0 = int(carry[0])
+        e0 = int(carry.episode)
         rows = (stop // every - e0 // every + 2) * (max_steps + 1)
         kept = stop // every - e0 // every + 1
-        record = (
-            np.empty(kept, dtype=np.int64),
-            np.empty(kept, dtype=np.int64),
-            np.empty(rows, dtype=np.float32),
-            np.empty(rows, dtype=np.float32),
-            np.empty(rows, dtype=np.int8),
+        record = Record(
+            episode_numbers=np.empty(kept, dtype=np.int64),
+            episode_rows=np.empty(kept, dtype=np.int64),
+            x=np.empty(rows, dtype=np.float32),
+            v=np.empty(rows, dtype=np.float32),
+            action=np.empty(rows, dtype=np.int8),
         )
-        limits = (np.int64(max_steps), np.int64(every), np.int64(stop_streak), np.int64(n_max), np.int64(keep_at))
+        limits = Limits(
+            max_steps=np.int64(max_steps),
+            record_every=np.int64(every),
+            wins_to_solve=np.int64(stop_streak),
+            max_episodes=np.int64(n_max),
+            keep_at=np.int64(keep_at),
+        )
         carry, table.keys, table.values, n_kept, n_rows = run_episodes(
-            env, rng, grid_args, table_args(), agent, limits, carry, np.int64(stop), episodes, record
+            env, rng, grid, table_args(), agent, limits, carry, np.int64(stop), episodes, record
         )
-        ep, rw, x, v, a = record
-        return carry, (ep[:n_kept], rw[:n_kept], x[:n_rows], v[:n_rows], a[:n_rows])
+        return carry, Record(
+            episode_numbers=record.episode_numbers[:n_kept],
+            episode_rows=record.episode_rows[:n_kept],
+            x=record.x[:n_rows],
+            v=record.v[:n_rows],
+            action=record.action[:n_rows],
+        )
 
     def chunks():
         nonlocal stop_streak
-        carry = (np.int64(0), np.int64(0), float(s_agent.epsilon))
+        carry = Carry(episode=np.int64(0), streak=np.int64(0), epsilon=float(s_agent.epsilon))
         with compile_notice(run_episodes):
             call(carry, 0)  # compiles, or loads from the cache, outside the timed loop
         if schedule.enabled:  # the same for the evaluation
-            evaluate_greedy(
-                starts[:0], grid_args, table_args(), np.int64(max_steps), np.zeros(0, bool), np.zeros(0, int)
-            )
+            evaluate_greedy(starts[:0], grid, table_args(), np.int64(max_steps), np.zeros(0, bool), np.zeros(0, int))
         if progress is not None:
-            progress(Progress(0, episodes[0][:0], episodes[3][:0]))  # the bar starts with training
+            progress(Progress(0, episodes.rewards[:0], episodes.epsilons[:0]))  # the bar starts with training
         started = time.perf_counter()
         pending = iter(stops)
         stop = next(pending)
@@ -107,7 +131,7 @@ def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = N
             # A call ends at ``stop``, or earlier when the streak first reaches wins_to_solve.
             maybe_eval_stop = schedule.could_stop_at(stop)
             carry, part = call(carry, stop, stop if maybe_eval_stop else 0)
-            episode, streak = int(carry[0]), int(carry[1])
+            episode, streak = int(carry.episode), int(carry.streak)
             first_solve = streak >= stop_streak
             if episode in snapshot_at and episode == stop:
                 snapshots[episode] = table.data()
@@ -120,7 +144,7 @@ def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = N
                 part = _drop_last(part)  # the tentative keep was not the last episode
             parts.append(part)
             if progress is not None:
-                progress(Progress(episode, episodes[0][:episode], episodes[3][:episode]))
+                progress(Progress(episode, episodes.rewards[:episode], episodes.epsilons[:episode]))
             if last or schedule.stop:
                 break
             if episode == stop:
@@ -130,18 +154,22 @@ def run_fast(settings: Settings, progress: Callable[[Progress], None] | None = N
     snapshots = {}
     parts = []
     carry, seconds = chunks()
-    n = int(carry[0])
-    rec_eps, rec_rows, rec_x, rec_v, rec_a = (np.concatenate(cols) for cols in zip(*parts))
-    trajectories = Trajectories(
-        rec_eps, np.concatenate([[0], np.cumsum(rec_rows)]).astype(np.int64), rec_x, rec_v, rec_a
-    )
+    n = int(carry.episode)
+    kept = Record(*(np.concatenate(cols) for cols in zip(*parts)))
+    offsets = np.concatenate([[0], np.cumsum(kept.episode_rows)]).astype(np.int64)
+    trajectories = Trajectories(episodes=kept.episode_numbers, offsets=offsets, x=kept.x, v=kept.v, action=kept.action)
     return RunResult.from_buffers(
         settings, "fast", n, episodes, table, snapshots, trajectories, seconds, schedule.result(), schedule.seconds
     )
 
 
-def _drop_last(part):
+def _drop_last(part: Record) -> Record:
     """A chunk's recorded trajectories without its last episode."""
-    ep, rw, x, v, a = part
-    rows = int(rw[-1])
-    return ep[:-1], rw[:-1], x[:-rows], v[:-rows], a[:-rows]
+    rows = int(part.episode_rows[-1])
+    return Record(
+        episode_numbers=part.episode_numbers[:-1],
+        episode_rows=part.episode_rows[:-1],
+        x=part.x[:-rows],
+        v=part.v[:-rows],
+        action=part.action[:-rows],
+    )
