@@ -4,9 +4,8 @@ Hydra composes a command line's config, and in a multirun its sweeper composes e
 once more just before launching it. mcq checks earlier and more: :func:`check_command_line`
 composes the config of a single run (or the base of a sweep) through Hydra's compose API,
 and :func:`check_jobs` validates every combination of every sweep, in the job list Hydra's
-basic sweeper builds (``BasicSweeper.split_arguments``), as the job will see it. The job's overrides
-are applied by Hydra's own override machinery; only one composition per distinct choice of
-config groups is made, since the rest of a job's overrides are values.
+basic sweeper builds (``BasicSweeper.split_arguments``), as the job will see it, composed by
+the loader the sweeper uses (:mod:`mcq.config.composition`).
 """
 
 from __future__ import annotations
@@ -14,20 +13,15 @@ from __future__ import annotations
 import random
 import sys
 from collections.abc import Callable, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 
 from mcq.core.settings import ConfigError
 
-__all__ = ["JOB_CHECK_LIMIT", "CHECKED_JOBS", "compose_config", "check_command_line", "check_jobs", "config_groups"]
+__all__ = ["JOB_CHECK_LIMIT", "compose_config", "check_command_line", "check_jobs", "config_groups"]
 
 JOB_CHECK_LIMIT = 500
 """Combinations a sweep check validates one by one. Above it, the check validates a sample of
 this size that holds every value of every swept key at least once, and says so."""
-
-CHECKED_JOBS: set[tuple[str, ...]] = set()
-"""The jobs (their overrides) :func:`check_jobs` has validated in this process: the sweeper
-leaves them out of Hydra's own batch check (``mcq/commands/hydra_plugins/cached_sweeper.py``)."""
 
 
 def _initialize(conf_dir: Path):
@@ -171,7 +165,7 @@ def check_command_line(
                 del cfg["hydra"]
             validate(cfg)  # the reason a sweep came out empty (seeds=0) is usually a bad value
             raise ConfigError("-m", " ".join(overrides), "the sweep has no jobs; allowed: a sweep of one value or more")
-        return check_jobs(config_name, jobs, validate, groups)
+        return check_jobs(cfg, jobs, validate, groups)
 
 
 def _sample(jobs: list[list[str]], limit: int, seed: int = 0) -> list[list[str]]:
@@ -192,7 +186,7 @@ def _sample(jobs: list[list[str]], limit: int, seed: int = 0) -> list[list[str]]
 
 
 def check_jobs(
-    config_name: str,
+    master,
     jobs: Sequence[Sequence[str]],
     validate: Callable[[object], object],
     groups: dict[str, list[str]],
@@ -201,13 +195,17 @@ def check_jobs(
 ) -> int:
     """Validate each job of a sweep as Hydra will compose it; returns how many were checked.
 
-    Runs inside an initialized Hydra. A bad job raises :class:`ConfigError` whose key names
-    the whole combination.
+    Runs inside an initialized Hydra, ``master`` the sweep's composed config (with its
+    ``hydra`` node). Each job is composed by the loader the sweeper uses
+    (:class:`mcq.config.composition.CachedSweepConfigLoader`: once per choice of config
+    groups). A bad job raises :class:`ConfigError` whose key names the whole combination.
     """
-    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
+    from omegaconf import open_dict, read_write
     from omegaconf.errors import OmegaConfBaseException
 
+    from mcq.config.composition import CachedSweepConfigLoader
     from mcq.config.errors import from_hydra
 
     jobs = [list(j) for j in jobs]
@@ -218,65 +216,18 @@ def check_jobs(
             f"(a sample holding every value of every key; the check samples above {limit:,})"
         )
     varies = [len({job[i] for job in jobs}) > 1 for i in range(len(jobs[0]))] if jobs else []
-    bases: dict[tuple[str, ...], object] = {}
-    parsed_once: dict[str, object] = {}  # parsing an override (ANTLR) costs as much as checking it
+    loader = CachedSweepConfigLoader(GlobalHydra.instance().config_loader().get_search_path())
     for job in checked:
         combination = " ".join(t for t, v in zip(job, varies) if v)
         where = f"the combination {combination}: " if combination else ""
-        for text in job:
-            if text not in parsed_once:
-                (parsed_once[text],) = _split([text])
-        parsed = [parsed_once[text] for text in job]
-        is_group = [o.get_key_element().lstrip("+~").split("@")[0] in groups for o in parsed]
-        chosen = tuple(t for t, g in zip(job, is_group) if g)
-        values = [o for o, g in zip(parsed, is_group) if not g]
         try:
-            if chosen not in bases:
-                bases[chosen] = compose(config_name=config_name, overrides=list(chosen))
-            with _applied(bases[chosen], values) as cfg:
-                validate(cfg)
+            cfg = loader.load_sweep_config(master, job)
+            with read_write(cfg), open_dict(cfg):
+                del cfg["hydra"]  # what the job's task function gets
+            validate(cfg)
         except (HydraException, OmegaConfBaseException) as exc:
             err = from_hydra(exc, job, groups)
             raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
         except ConfigError as err:
             raise ConfigError(f"{where}{err.key}", err.value, err.allowed) from None
-        CHECKED_JOBS.add(tuple(job))
     return len(checked)
-
-
-@contextmanager
-def _applied(base, overrides):
-    """``base`` with ``overrides`` applied by Hydra's own override code, restored afterwards.
-
-    Restoring the few overridden keys costs a fraction of copying the whole config per job,
-    which would dominate a sweep's check. A deletion (``~key``) is applied to a copy.
-    """
-    import copy
-
-    from hydra._internal.config_loader_impl import ConfigLoaderImpl
-    from omegaconf import Container, OmegaConf, open_dict
-
-    if any(o.is_delete() for o in overrides):
-        cfg = copy.deepcopy(base)
-        ConfigLoaderImpl._apply_overrides_to_config(overrides, cfg)
-        yield cfg
-        return
-    missing = object()
-    saved = []
-    for o in overrides:
-        key = o.key_or_group
-        old = OmegaConf.select(base, key, default=missing, throw_on_missing=False)
-        saved.append((key, OmegaConf.to_container(old) if isinstance(old, Container) else old))
-    try:
-        ConfigLoaderImpl._apply_overrides_to_config(overrides, base)
-        yield base
-    finally:
-        with open_dict(base):
-            for key, old in reversed(saved):
-                if old is missing:
-                    parent, _, leaf = key.rpartition(".")
-                    node = OmegaConf.select(base, parent) if parent else base
-                    if node is not None and leaf in node:
-                        del node[leaf]
-                else:
-                    OmegaConf.update(base, key, old, merge=False)

@@ -62,24 +62,22 @@ def test_the_sweeper_is_built_after_hydra_scans_its_plugins_again():
     assert CachedSweeper(max_batch_size=None).basic.max_batch_size is None
 
 
-def test_hydra_composes_again_only_the_jobs_mcq_has_not_checked(monkeypatch, tmp_path, capsys):
-    """mcq validates every job before Hydra runs; Hydra's own batch check then gets none of them."""
-    from hydra.plugins.sweeper import Sweeper
+def test_the_check_and_the_sweeper_compose_once_per_choice_of_config_groups(monkeypatch, tmp_path, capsys):
+    """Four jobs over two modalities: mcq's up-front check composes each modality once, and so
+    does the sweeper (for Hydra's batch check and the launch), through the one loader."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
 
     from mcq.commands.run import main
-    from mcq.config.check import CHECKED_JOBS
 
-    batches = []
-    monkeypatch.setattr(Sweeper, "validate_batch_is_legal", lambda self, batch: batches.append(list(batch)))
+    composed = []
+    real = ConfigLoaderImpl.load_sweep_config
+
+    def counted(self, master_config, sweep_overrides):
+        composed.append(tuple(sweep_overrides))
+        return real(self, master_config, sweep_overrides)
+
+    monkeypatch.setattr(ConfigLoaderImpl, "load_sweep_config", counted)
     monkeypatch.chdir(tmp_path)
-    CHECKED_JOBS.clear()
     args = ["-m", "run.seed=0,1", "modality=fm0,fm3", "run.max_episodes=3", "tracking.enabled=false"]
     assert main([*args, "hydra/launcher=basic"]) == 0, capsys.readouterr().err
-    assert len(CHECKED_JOBS) == 4 and batches == [[]]
-    # a job mcq has not validated (a sweep above its check's limit is sampled) is Hydra's to check
-    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
-
-    batches.clear()
-    checked = sorted(CHECKED_JOBS)[0]
-    CachedSweeper().basic.validate_batch_is_legal([list(checked), ["run.seed=7"]])
-    assert batches == [[["run.seed=7"]]]
+    assert sorted(composed) == [("modality=fm0",), ("modality=fm0",), ("modality=fm3",), ("modality=fm3",)]
