@@ -132,6 +132,8 @@ def run(app: App, argv: list[str] | None = None) -> int:
 
 
 def _run(app: App, argv: list[str]) -> int:
+    # Hydra's own argument parser (private; the hydra-core bound pins it), so that flags are read
+    # exactly as @hydra.main will read them, before anything is composed.
     from hydra._internal.utils import get_args_parser
 
     from mcq.config.check import check_command_line

@@ -113,7 +113,7 @@ def check_command_line(
     ``no_sweep`` says why a sweep value without ``-m`` is refused.
     """
     from hydra import compose
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper  # its job list, exactly (hydra-core bound)
     from hydra.errors import HydraException
     from omegaconf import OmegaConf, open_dict
     from omegaconf.errors import OmegaConfBaseException

@@ -50,6 +50,7 @@ __all__ = [
     "run_episodes",
     "evaluate_greedy",
     "refresh_cache",
+    "cache_index",
 ]
 
 
@@ -333,6 +334,18 @@ def _evaluate(dense, starts, grid, table, max_steps, won, lengths):
 _COMPILED_IN = (channels, discretizer, dynamics, exploration, mountain_car, q_learning, q_table, stop_rule)
 
 
+def cache_index(dispatcher) -> str | None:
+    """The path of a compiled function's on-disk cache index (None: not knowable).
+
+    Not in numba's public API: the ``numba`` bound in pyproject.toml pins the minor version
+    this was checked against. Read by :func:`refresh_cache` and by the compile notice.
+    """
+    try:
+        return dispatcher._cache._cache_file._index_path
+    except AttributeError:
+        return None
+
+
 def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:
     """Drop the kernel's on-disk cache when a core module compiled into it is newer.
 
@@ -340,10 +353,12 @@ def refresh_cache(dispatcher=run_episodes, modules=_COMPILED_IN) -> bool:
     an edited ``td_update`` would otherwise keep running in the cached kernel while the gym
     engine ran the new one. Returns whether the cache was dropped. Runs at import.
     """
+    index = cache_index(dispatcher)
     try:
-        index = dispatcher._cache._cache_file._index_path  # numba internals; absent: do nothing
-        built = os.stat(index).st_mtime
-    except (AttributeError, OSError):
+        built = os.stat(index).st_mtime if index else None
+    except OSError:
+        return False
+    if built is None:
         return False
     if max(os.stat(m.__file__).st_mtime for m in modules) <= built:
         return False

@@ -18,6 +18,8 @@ import threading
 import time
 from contextlib import contextmanager
 
+from mcq.core.kernel import cache_index
+
 __all__ = ["AFTER_SECONDS", "MESSAGE", "compile_notice"]
 
 AFTER_SECONDS = 2.0
@@ -31,10 +33,8 @@ MESSAGE = (
 
 
 def _cached(dispatcher) -> bool:
-    try:
-        return os.path.exists(dispatcher._cache._cache_file._index_path)  # numba internals
-    except AttributeError:
-        return True  # not knowable: leave it to the timer
+    index = cache_index(dispatcher)
+    return index is None or os.path.exists(index)  # not knowable: leave it to the timer
 
 
 @contextmanager

@@ -72,7 +72,7 @@ def fail_stale(study, grace_seconds: int) -> None:
     the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
     attribute): past the grace period it is failed and re-queued like a stale one."""
     optuna.storages.fail_stale_trials(study)
-    storage = study._storage
+    storage = study._storage  # private; the optuna bound pins it: the re-queue callback is the storage's
     retry = storage.get_heartbeat_stale_trial_callback()
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         silent = (datetime.now() - t.datetime_start).total_seconds() > grace_seconds
