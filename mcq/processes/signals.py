@@ -34,7 +34,6 @@ __all__ = [
     "deferred",
     "allowed",
     "train_interruptibly",
-    "fork",
     "start",
     "take_held",
 ]
@@ -150,26 +149,14 @@ def exit_now(code: int) -> None:
         os._exit(code)
 
 
-def fork() -> int:
-    """``os.fork()`` with SIGINT and SIGTERM held across it.
+def start(process) -> None:
+    """``process.start()`` of a forking :mod:`multiprocessing` process, SIGINT and SIGTERM held
+    across the fork; its target calls :func:`take_held` inside its ``try``.
 
     A signal that reached a child while Python ran its after-fork hooks raised inside them,
-    before the child's own ``try`` could end it: "Exception ignored ... KeyboardInterrupt" on
-    the terminal (seen once in the start-up signal test). The parent takes a held signal as
-    this returns; the child holds them until it calls :func:`take_held`, inside its ``try``.
+    before the child's own ``try`` could take it: "Exception ignored ... KeyboardInterrupt" on
+    the terminal. Held, it is taken as the parent returns, and by the child in its ``try``.
     """
-    import os
-
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
-    pid = os.fork()
-    if pid:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
-    return pid
-
-
-def start(process) -> None:
-    """``process.start()`` of a forking :mod:`multiprocessing` process, with SIGINT and SIGTERM
-    held across the fork as in :func:`fork`; its target calls :func:`take_held` in its ``try``."""
     before = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
     try:
         process.start()
@@ -178,7 +165,7 @@ def start(process) -> None:
 
 
 def take_held() -> None:
-    """In a child of :func:`fork` or :func:`start`: take SIGINT and SIGTERM again (one that came meanwhile, now)."""
+    """In a child of :func:`start`: take SIGINT and SIGTERM again (one that came meanwhile, now)."""
     signal.pthread_sigmask(signal.SIG_UNBLOCK, HANDLED)
 
 
