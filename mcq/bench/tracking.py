@@ -25,8 +25,8 @@ __all__ = ["Timing", "time_command", "tracking_section", "experiments_section", 
 EXPERIMENTS = ("exp1", "exp2", "exp3")
 """The paper's experiments (``conf/experiment/``), timed by ``--experiments``."""
 
-_SWEEP_SEEDS = 20
-"""Seeds of the FM0 sweep the issue's ratios are defined on."""
+_SWEEP_JOBS = 100
+"""Jobs of the FM0 sweep whose tracking cost per job is measured (enough to spread the start-up)."""
 
 
 @dataclass(frozen=True)
@@ -65,9 +65,9 @@ def _line(label: str, t: Timing, base: Timing | None = None) -> str:
 
 
 def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]:
-    """The issue's three ratios, measured in one session; returns the timings by name."""
-    seeds = 2 if quick else _SWEEP_SEEDS
-    sweep = ["-m", f"run.seed=range(0,{seeds})"]
+    """What tracking adds: to one run (seconds), and to each job of a sweep (milliseconds)."""
+    jobs = 4 if quick else _SWEEP_JOBS
+    sweep = ["-m", f"run.seed=range(0,{jobs})"]
     with tempfile.TemporaryDirectory(prefix="mcq-bench-tracking-") as tmp:
         root = Path(tmp)
         time_command(["tracking.enabled=false"], root)  # warm the kernel's cache and the page cache
@@ -76,32 +76,26 @@ def tracking_section(repeats: int, quick: bool, echo=print) -> dict[str, Timing]
         first = time_command([], root / "fresh")
         tracked = _median([time_command([], root) for _ in range(repeats)])
         # the sweeps log into the store the tracked runs used, as a user's next sweep does
+        plain = time_command([*sweep, "tracking.enabled=false"], root)
         nofig = time_command([*sweep, "tracking.figures=false"], root)
         fig = time_command(sweep, root)
-        (root / "nofig_fresh").mkdir()
-        nofig_fresh = time_command([*sweep, "tracking.figures=false"], root / "nofig_fresh")
-        basic = [*sweep, "hydra/launcher=basic"]  # Hydra's launcher, one job after the other
-        nofig_basic = time_command([*basic, "tracking.figures=false"], root)
-        fig_basic = time_command(basic, root)
-    echo(f"whole processes of python -m mcq (medians of {repeats} for single runs), against one untracked run:")
+    echo(f"whole processes of python -m mcq (medians of {repeats} for single runs):")
     echo(_line("untracked default run", untracked))
     echo(_line("tracked default run, into an existing store", tracked, untracked))
+    echo(f"    tracking adds {tracked.wall - untracked.wall:.2f} s wall to a run")
     echo(_line("tracked default run, creating the store", first, untracked))
-    echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures off", nofig, untracked))
-    echo(_line(f"{seeds}-seed FM0 sweep, tracked, figures on", fig, untracked))
-    echo(_line("  the same, figures off, creating the store", nofig_fresh, untracked))
-    echo(_line("  the same, figures off, hydra/launcher=basic", nofig_basic, untracked))
-    echo(_line("  the same, figures on, hydra/launcher=basic", fig_basic, untracked))
-    echo("  targets: tracked run <= 2.5x, sweep without figures <= 3.5x, with figures <= 8x (wall)")
+    echo(_line(f"{jobs}-job FM0 sweep, untracked", plain))
+    for label, t in ((f"{jobs}-job FM0 sweep, tracked, figures off", nofig), ("  the same, figures on", fig)):
+        echo(_line(label, t, plain))
+        echo(f"    tracking adds {1000 * (t.wall - plain.wall) / jobs:.0f} ms wall a job")
+    echo("  targets: a tracked run <= 4 s over the untracked one; a sweep's tracking <= 60 ms a job (figures off)")
     return {
         "untracked": untracked,
         "tracked": tracked,
         "fresh": first,
+        "sweep": plain,
         "sweep_nofig": nofig,
         "sweep_fig": fig,
-        "sweep_nofig_fresh": nofig_fresh,
-        "sweep_nofig_basic": nofig_basic,
-        "sweep_fig_basic": fig_basic,
     }
 
 

@@ -19,12 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcq.config.errors import EXIT_BAD_INPUT, JobFailure
 from mcq.config.schema import CONF_DIR
 
 __all__ = ["CONF_DIR", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "App", "JobFailure", "run", "fail"]
 
-EXIT_FAILED = 1
-EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
@@ -75,6 +74,18 @@ def _help_groups(*groups: str) -> str:
     return "\n".join(lines)
 
 
+def _register_plugins() -> None:
+    """mcq's sweeper and launcher, through Hydra's public ``Plugins.register``: Hydra's plugin
+    scan cannot see them in an editable install (pkgutil cannot list setuptools' editable
+    namespace path entry)."""
+    from hydra.core.plugins import Plugins
+    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
+    from hydra_plugins.mcq_sweeper.forked_launcher import ForkedLauncher
+
+    Plugins.instance().register(CachedSweeper)
+    Plugins.instance().register(ForkedLauncher)
+
+
 def _register_help() -> None:
     from omegaconf import OmegaConf
 
@@ -93,18 +104,6 @@ def _line(prog: str, exc: BaseException) -> str:
 
     text = " ".join(str(exc).split("\n"))
     return masked(f"{prog}: error: {text}")
-
-
-class JobFailure(SystemExit):
-    """A job's bad input or store fault: the command's exit code and its one line, said once.
-
-    Raised out of the job instead of printed there: a sweep's workers meet the same fault at
-    once (a store that fails), and the launcher hands the first to the command, which says it.
-    """
-
-    def __init__(self, code: int, line: str = ""):
-        super().__init__(code)
-        self.line = line
 
 
 def run(app: App, argv: list[str] | None = None) -> int:
@@ -141,6 +140,7 @@ def _run(app: App, argv: list[str]) -> int:
     from mcq.core.settings import ConfigError
 
     register_configs()
+    _register_plugins()
     _register_help()
     if app.register is not None:
         app.register()

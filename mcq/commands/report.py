@@ -31,7 +31,8 @@ def validate(cfg) -> ReportSettings:
 
 
 def report(s: ReportSettings) -> int:
-    from mcq.commands.entry import EXIT_BAD_INPUT, fail
+    from mcq.commands.entry import fail
+    from mcq.config.errors import EXIT_BAD_INPUT
     from mcq.report.build import ReportError, build_report
     from mcq.report.publish import log_report
     from mcq.report.runs import RunStore

@@ -10,7 +10,8 @@ from __future__ import annotations
 import gc
 from typing import TYPE_CHECKING
 
-from mcq.commands.entry import CONF_DIR, EXIT_BAD_INPUT, App, run
+from mcq.commands.entry import CONF_DIR, App, run
+from mcq.config.errors import EXIT_BAD_INPUT
 
 if TYPE_CHECKING:
     from mcq.core.settings import Settings

@@ -18,7 +18,8 @@ import yaml
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from mcq.commands.entry import CONF_DIR, EXIT_FAILED, OPTION_NOTES, App, fail, run
+from mcq.commands.entry import CONF_DIR, OPTION_NOTES, App, fail, run
+from mcq.config.errors import EXIT_FAILED
 from mcq.config.schema import section_from, settings_from_dict
 from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import StudyDefinition, StudySection, parse_definition

@@ -17,6 +17,22 @@ from typing import Any, get_origin, get_type_hints
 
 from mcq.core.settings import ConfigError
 
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+class JobFailure(SystemExit):
+    """A job's bad input or store fault: the command's exit code and its one line, said once.
+
+    Raised out of the job instead of printed there: a sweep's workers meet the same fault at
+    once (a store that fails), and the launcher hands the first to the command, which says it.
+    """
+
+    def __init__(self, code: int, line: str = ""):
+        super().__init__(code)
+        self.line = line
+
+
 __all__ = ["from_omegaconf", "from_hydra", "nearest", "unknown_key"]
 
 

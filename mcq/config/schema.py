@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 from mcq.core.channels import MODALITIES, PRESETS_WITH_BOUNDS
 from mcq.core.settings import ConfigError, Settings
@@ -44,19 +44,31 @@ def register_configs() -> None:
     for name, (channels, bounds) in PRESETS_WITH_BOUNDS.items():
         cs.store(group="modality", name=name, node={"name": name, "channels": list(channels), "bounds": bounds})
     cs.store(group=SCHEMA_GROUP, name="study", node=_WithStudy, package="_global_")
-    _register_sweeper()
+    # mcq's Hydra plugins (mcq/commands/hydra_plugins), chosen in conf/config.yaml; the
+    # commands register their classes with Hydra before it instantiates them (mcq.commands.entry)
+    cs.store(group="hydra/sweeper", name="cached", node=CachedSweeperConf, provider="mcq")
+    cs.store(group="hydra/launcher", name="forked", node=ForkedLauncherConf, provider="mcq")
 
 
-def _register_sweeper() -> None:
-    """mcq's sweeper (``hydra/sweeper: cached`` in conf/config.yaml), through Hydra's public
-    ``Plugins.register``: importing it stores its config, but Hydra's plugin scan cannot see it
-    in an editable install (pkgutil cannot list setuptools' editable namespace path entry)."""
-    from hydra.core.plugins import Plugins
-    from hydra_plugins.mcq_sweeper.cached_sweeper import CachedSweeper
-    from hydra_plugins.mcq_sweeper.forked_launcher import ForkedLauncher
+@dataclass
+class CachedSweeperConf:
+    """Hydra's basic sweeper, composing from one cache (``hydra/sweeper: cached``)."""
 
-    Plugins.instance().register(CachedSweeper)
-    Plugins.instance().register(ForkedLauncher)
+    _target_: str = "hydra_plugins.mcq_sweeper.cached_sweeper.CachedSweeper"
+    max_batch_size: Optional[int] = None  # noqa: UP045 -- OmegaConf reads Optional
+    params: Optional[dict[str, str]] = None  # noqa: UP045
+
+
+@dataclass
+class ForkedLauncherConf:
+    """A sweep's jobs on workers forked from the launching process (``hydra/launcher: forked``)."""
+
+    _target_: str = "hydra_plugins.mcq_sweeper.forked_launcher.ForkedLauncher"
+    n_jobs: int = -1
+    """Workers; -1 for one per core."""
+    warm_up: Optional[str] = "mcq.tracking.tracked_run.warm_up"  # noqa: UP045
+    """A function given the first job's task config, run in the launching process before the
+    workers fork: what it loads, every worker inherits."""
 
 
 def settings_from_config(cfg) -> Settings:

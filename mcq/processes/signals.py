@@ -11,8 +11,8 @@ run together with its params, ending it, and a study worker's Optuna loop outsid
 (:func:`allowed` lets them through in the part that may be cut). A signal that arrives
 meanwhile is delivered right after.
 
-Training runs on a worker thread (:func:`train_interruptibly`), so that the main thread
-takes a signal at once, even while numba compiles.
+A tracked run trains on a worker thread (:func:`mcq.tracking.tracked_run.train_interruptibly`),
+so that the main thread takes a signal at once, even while numba compiles.
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ __all__ = [
     "EXIT_CODES",
     "deferred",
     "allowed",
-    "train_interruptibly",
     "start",
     "take_held",
 ]
@@ -246,53 +245,3 @@ def allowed() -> Iterator[None]:
     finally:
         _depth = depth
         _install(holding)
-
-
-class _Cancelled(Exception):
-    """Raised in the training thread at its next progress report, once the main thread was interrupted."""
-
-
-def train_interruptibly(settings, progress=None):
-    """:func:`mcq.engines.training.train` on a worker thread, the main thread ready for signals.
-
-    A compiled numba call never returns to the interpreter, so a signal would wait for its end
-    (a compilation takes 10-20 s); and where the compiled code calls back into Python (numba
-    does, to unpickle constants) a pending ``KeyboardInterrupt`` surfaces as ``SystemError``.
-    Python runs signal handlers in the main thread only, which here waits for the worker and
-    takes a signal at once; the worker stops at the engine's next progress report (a chunk of
-    tens of milliseconds). The worker is a daemon, so that a process ending on a signal never
-    waits for a compilation. Called outside the main thread, training simply runs there.
-    """
-    from mcq.engines.training import train
-
-    cancel = threading.Event()
-
-    def report(p) -> None:
-        if cancel.is_set():
-            raise _Cancelled
-        if progress is not None:
-            progress(p)
-
-    if threading.current_thread() is not threading.main_thread():
-        return train(settings, report)
-    outcome: list = []
-
-    def target() -> None:
-        try:
-            outcome.append((True, train(settings, report)))
-        except BaseException as exc:  # handed to the caller's thread
-            outcome.append((False, exc))
-
-    worker = threading.Thread(target=target, name="mcq-training", daemon=True)
-    worker.start()
-    try:
-        while worker.is_alive():
-            worker.join(JOIN_POLL_SECONDS)
-    except BaseException:
-        cancel.set()
-        worker.join(CANCEL_WAIT_SECONDS)
-        raise
-    ok, value = outcome[0]
-    if not ok:
-        raise value
-    return value

@@ -165,8 +165,7 @@ def compare_studies(defn: StudyDefinition, options: StudySection, settings, echo
     echo(table)
     if not settings.tracking.enabled:
         return None
-    from mcq.study.tracking import mlflow_name
-    from mcq.tracking.run_tracker import RunTracker, run_tags
+    from mcq.tracking.run_tracker import RunTracker, mlflow_name, run_tags
 
     tags = {
         **{k: v for k, v in run_tags(settings, settings.engine).items() if k not in ("modality", "engine")},

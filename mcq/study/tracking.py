@@ -12,7 +12,6 @@ the command that created the study (Optuna lets exactly one) creates it, the oth
 from __future__ import annotations
 
 import json
-import re
 import time
 
 import numpy as np
@@ -23,19 +22,14 @@ from optuna.trial import TrialState
 from mcq.core.settings import Settings
 from mcq.study.definition import DEFINITION_KEYS, STUDY_ATTR, StudyDefinition, parent_attr
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR
-from mcq.tracking.run_tracker import RunTracker, run_tags
+from mcq.tracking.run_tracker import RunTracker, mlflow_name, run_tags
 from mcq.tracking.store import faults, open_store
 
-__all__ = ["mlflow_name", "StudyTracking"]
+__all__ = ["StudyTracking"]
 
 PARENT_WAIT_SECONDS = 60
 """How long a command that did not create the study waits for its creator's parent run."""
 _STATUS = {"COMPLETE": "FINISHED", "PRUNED": "FINISHED", "FAIL": "FAILED"}
-
-
-def mlflow_name(label: str) -> str:
-    """MLflow names allow only word characters and ``./- :``: ``agent.q_init[1]`` -> ``agent.q_init.1``."""
-    return re.sub(r"[^\w./\- :]", "_", label.replace("[", ".").replace("]", ""))
 
 
 class StudyTracking(RunTracker):

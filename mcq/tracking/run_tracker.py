@@ -19,6 +19,7 @@ while the run trains, and the end logs the rest.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import tempfile
 import time
@@ -47,6 +48,7 @@ __all__ = [
     "run_tags",
     "artifact_root",
     "git_commit",
+    "mlflow_name",
 ]
 
 
@@ -390,6 +392,11 @@ class LiveSeries:
         self.tracker.log_series(series_points(s, p.rewards, p.epsilons, final=False, after=self.after))
         self.after = p.episode - p.episode % s.run.stats_every  # windows past it are not complete yet
         self.due = time.monotonic() + LIVE_SECONDS
+
+
+def mlflow_name(label: str) -> str:
+    """MLflow names allow only word characters and ``./- :``: ``agent.q_init[1]`` -> ``agent.q_init.1``."""
+    return re.sub(r"[^\w./\- :]", "_", label.replace("[", ".").replace("]", ""))
 
 
 def _param_value(v) -> str:

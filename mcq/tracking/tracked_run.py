@@ -9,15 +9,17 @@ study's held-out runs all go through :func:`tracked_run`.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 from mcq.config.masking import masked
 from mcq.config.schema import settings_from_dict
 from mcq.core.metrics import summary_metrics
 from mcq.core.settings import Settings
-from mcq.processes.signals import train_interruptibly
+from mcq.engines.training import train
+from mcq.processes.signals import CANCEL_WAIT_SECONDS, JOIN_POLL_SECONDS
 
-__all__ = ["tracked_run", "warm_up"]
+__all__ = ["tracked_run", "train_interruptibly", "warm_up"]
 
 
 def tracked_run(
@@ -138,7 +140,6 @@ def warm_up(cfg) -> None:
     so each worker opens its own at its first run and keeps it for the rest.
     """
     from mcq.config.schema import settings_from_config
-    from mcq.engines.training import train
 
     settings = settings_from_config(cfg)
     config = settings.to_dict()
@@ -151,3 +152,51 @@ def warm_up(cfg) -> None:
         import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
 
         import mcq.tracking.run_tracker  # noqa: F401
+
+
+class _Cancelled(Exception):
+    """Raised in the training thread at its next progress report, once the main thread was interrupted."""
+
+
+def train_interruptibly(settings, progress=None):
+    """:func:`mcq.engines.training.train` on a worker thread, the main thread ready for signals.
+
+    A compiled numba call never returns to the interpreter, so a signal would wait for its end
+    (a compilation takes 10-20 s); and where the compiled code calls back into Python (numba
+    does, to unpickle constants) a pending ``KeyboardInterrupt`` surfaces as ``SystemError``.
+    Python runs signal handlers in the main thread only, which here waits for the worker and
+    takes a signal at once; the worker stops at the engine's next progress report (a chunk of
+    tens of milliseconds). The worker is a daemon, so that a process ending on a signal never
+    waits for a compilation. Called outside the main thread, training simply runs there.
+    """
+    cancel = threading.Event()
+
+    def report(p) -> None:
+        if cancel.is_set():
+            raise _Cancelled
+        if progress is not None:
+            progress(p)
+
+    if threading.current_thread() is not threading.main_thread():
+        return train(settings, report)
+    outcome: list = []
+
+    def target() -> None:
+        try:
+            outcome.append((True, train(settings, report)))
+        except BaseException as exc:  # handed to the caller's thread
+            outcome.append((False, exc))
+
+    worker = threading.Thread(target=target, name="mcq-training", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(JOIN_POLL_SECONDS)
+    except BaseException:
+        cancel.set()
+        worker.join(CANCEL_WAIT_SECONDS)
+        raise
+    ok, value = outcome[0]
+    if not ok:
+        raise value
+    return value

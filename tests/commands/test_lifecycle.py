@@ -32,9 +32,10 @@ from mlflow.tracking import MlflowClient
 from mcq.commands.run import main as mcq_main
 from mcq.config.schema import settings_from_dict
 from mcq.core.settings import TrackingSettings
-from mcq.processes.signals import Terminated, allowed, deferred, train_interruptibly
+from mcq.processes.signals import Terminated, allowed, deferred
 from mcq.tracking.run_tracker import RunTracker
 from mcq.tracking.store import HOST_TAG, KILLED_REASON_TAG, PID_TAG, end_orphans, open_store, process_tags
+from mcq.tracking.tracked_run import train_interruptibly
 
 SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 

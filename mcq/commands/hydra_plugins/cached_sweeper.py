@@ -9,18 +9,16 @@ composes in the launching process (basic, forked, joblib, submitit).
 
 Around the launcher it masks passwords in the ``multirun.yaml`` Hydra saved, and ends the
 sweep with one line at the first job that failed by an error (bad input and store faults stop
-it in their own words, :class:`mcq.commands.entry.JobFailure`).
+it in their own words, :class:`mcq.config.errors.JobFailure`).
 
 No ``from __future__ import annotations``: Hydra executes plugin modules outside
 ``sys.modules``, where dataclasses cannot resolve string annotations.
 """
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hydra._internal.core_plugins import basic_sweeper
-from hydra.core.config_store import ConfigStore
 from hydra.plugins.sweeper import Sweeper
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig
@@ -75,7 +73,7 @@ def _stop_at_a_failed_job(results, first: int) -> None:
 
 
 def _stop(what: str) -> None:
-    from mcq.commands.entry import EXIT_FAILED, JobFailure
+    from mcq.config.errors import EXIT_FAILED, JobFailure
     from mcq.config.masking import masked
 
     raise JobFailure(EXIT_FAILED, masked("mcq: error: " + " ".join(what.split())))
@@ -89,13 +87,3 @@ def _mask_file(path: Path) -> None:
         text = path.read_text()
         if masked(text) != text:
             path.write_text(masked(text))
-
-
-@dataclass
-class CachedSweeperConf:
-    _target_: str = "hydra_plugins.mcq_sweeper.cached_sweeper.CachedSweeper"
-    max_batch_size: int | None = None
-    params: dict[str, str] | None = None
-
-
-ConfigStore.instance().store(group="hydra/sweeper", name="cached", node=CachedSweeperConf, provider="mcq")

@@ -34,11 +34,9 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydra.core.config_store import ConfigStore
 from hydra.core.utils import JobReturn, JobStatus, configure_log, run_job, setup_globals
 from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
@@ -190,7 +188,7 @@ class _Pool:
             exc.killed_runs = [*getattr(exc, "killed_runs", []), *self.killed]
             raise
         if stopped is not None:
-            raise stopped  # the SystemExit of the first worker that stopped (mcq.commands.entry.JobFailure: its line)
+            raise stopped  # the SystemExit of the first worker that stopped (mcq.config.errors.JobFailure: its line)
         return results
 
     def _stop(self, exc: BaseException) -> None:
@@ -295,15 +293,3 @@ def _picklable(ret: JobReturn) -> JobReturn:
             exc = ret._return_value
             ret._return_value = RuntimeError(f"{type(exc).__name__}: {exc}")
     return ret
-
-
-@dataclass
-class ForkedLauncherConf:
-    _target_: str = "hydra_plugins.mcq_sweeper.forked_launcher.ForkedLauncher"
-    n_jobs: int = -1
-    warm_up: str | None = "mcq.tracking.tracked_run.warm_up"
-    """A function given the first job's task config, run here before the workers fork instead of
-    the first job: what it loads, every worker inherits (``mcq.tracking.tracked_run.warm_up``)."""
-
-
-ConfigStore.instance().store(group="hydra/launcher", name="forked", node=ForkedLauncherConf, provider="mcq")
