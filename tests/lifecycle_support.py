@@ -46,15 +46,17 @@ def start(cwd: Path, *args: str, module: str = "mcq") -> subprocess.Popen:
     )
 
 
-def signal_and_wait(proc: subprocess.Popen, signum: int, timeout: float = 60) -> tuple[float, str, str]:
-    """Signal the process group; returns the seconds until the process ended, stdout and stderr."""
-    sent = time.monotonic()
+def signal_and_wait(proc: subprocess.Popen, signum: int, timeout: float = 60) -> tuple[str, str]:
+    """Signal the process group and wait for the process to end; returns its stdout and stderr.
+
+    ``timeout`` is generous: it bounds a hang (``subprocess.TimeoutExpired`` fails the test) and
+    is no timing; no test asserts how long something took (timings are ``python -m mcq.bench``'s).
+    """
     os.killpg(proc.pid, signum)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        return proc.communicate(timeout=timeout)
     finally:
         stop(proc)
-    return time.monotonic() - sent, out, err
 
 
 def stop(proc: subprocess.Popen) -> None:

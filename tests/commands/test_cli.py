@@ -129,9 +129,7 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path, mlflow_template):
             time.sleep(0.3)
         time.sleep(1.0)  # let training start
         proc.send_signal(signal.SIGINT)
-        sent = time.monotonic()
-        _, err = proc.communicate(timeout=60)
-        seconds = time.monotonic() - sent
+        _, err = proc.communicate(timeout=60)  # generous: a hang fails the test (TimeoutExpired), no timing
     finally:
         proc.kill()
     assert proc.returncode == 130, err
@@ -140,7 +138,6 @@ def test_ctrl_c_ends_the_run_as_killed(tmp_path, mlflow_template):
     assert run.info.status == "KILLED"
     assert run.data.params["modality.name"] == "fm3"
     assert f"run {run.info.run_id} marked KILLED" in err and "Traceback" not in err
-    assert seconds < 2, seconds
 
 
 def _in_a_terminal(tmp_path, *args) -> str:

@@ -100,7 +100,7 @@ def test_a_signal_ends_every_workers_run_killed_and_leaves_no_worker(tmp_path, m
         wait_for(lambda: sorted(s for _, s in runs(db)) == ["FINISHED", "RUNNING", "RUNNING"], proc=proc)
         time.sleep(1.0)  # into the kernel's chunks
         if to_group:
-            _, _, err = signal_and_wait(proc, signal.SIGINT)
+            _, err = signal_and_wait(proc, signal.SIGINT)
         else:
             os.kill(proc.pid, signal.SIGTERM)  # a scheduler's signal reaches the launching process only
             _, err = proc.communicate(timeout=60)

@@ -1,7 +1,9 @@
 """A run is never left RUNNING: real ``python -m mcq`` processes, real signals, real SQLite stores.
 
 The signal tests send the signal to the process group, as a terminal's Ctrl-C or a job
-scheduler's SIGTERM does, and time the process's end from the moment it was sent.
+scheduler's SIGTERM does, then check how the process ended: its exit code, its output and its
+runs in the store. They wait for it under a generous timeout, which fails a process that hangs
+and times nothing.
 """
 
 from __future__ import annotations
@@ -184,11 +186,10 @@ def test_ctrl_c_mid_training_in_a_multirun_kills_that_job_and_keeps_the_finished
     try:  # the two jobs run side by side, on two workers: either may start first
         wait_for(lambda: sorted(s for _, s in runs(db)) == ["FINISHED", "RUNNING"], proc=proc)
         time.sleep(1.5)  # well into the kernel's chunks
-        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+        _, err = signal_and_wait(proc, signal.SIGINT)
     finally:
         stop(proc)
     assert proc.returncode == 130, err
-    assert seconds < 2, seconds
     _assert_clean(err)
     assert sorted(s for _, s in runs(db)) == ["FINISHED", "KILLED"]
     killed = next(r for r, s in runs(db) if s == "KILLED")
@@ -202,11 +203,10 @@ def test_sigterm_mid_training_kills_the_run_with_exit_143(tmp_path, template):
     try:
         wait_for(lambda: [s for _, s in runs(db)] == ["RUNNING"], proc=proc)
         time.sleep(1.5)
-        seconds, _, err = signal_and_wait(proc, signal.SIGTERM)
+        _, err = signal_and_wait(proc, signal.SIGTERM)
     finally:
         stop(proc)
     assert proc.returncode == 143, err
-    assert seconds < 2, seconds
     _assert_clean(err)
     [(run_id, status)] = runs(db)
     assert status == "KILLED" and f"interrupted by SIGTERM; run {run_id} marked KILLED" in err
@@ -219,9 +219,8 @@ def test_a_signal_during_start_up_exits_cleanly_and_leaves_no_run(tmp_path, temp
     db = copy_store(template, tmp_path)
     proc = start(tmp_path, *LONG_RUN)
     wait_for(lambda: catches_sigterm(proc.pid), poll=0.005)  # the first thing mcq does, before its imports
-    seconds, _, err = signal_and_wait(proc, signum)
+    _, err = signal_and_wait(proc, signum)
     assert proc.returncode == SIGNAL_EXIT[signum], err
-    assert seconds < 2, seconds
     _assert_clean(err)
     assert "marked KILLED" not in err and "no run was in progress" in err
     assert all(status != "RUNNING" for _, status in runs(db))
@@ -235,12 +234,11 @@ def test_ctrl_c_while_artifacts_are_logged_kills_the_run(tmp_path, template):
     proc = start(tmp_path, "modality=fm3", "discretizer.bins=25", "run.max_episodes=3000", "run.wins_to_solve=10000")
     try:
         wait_for(lambda: metric_count(db, "steps_total"), proc=proc, poll=0.01)
-        seconds, out, err = signal_and_wait(proc, signal.SIGINT)
+        out, err = signal_and_wait(proc, signal.SIGINT)
     finally:
         stop(proc)
     [(run_id, status)] = runs(db)
     _assert_clean(err)
-    assert seconds < 2, seconds
     if proc.returncode == 0:  # the signal came after the run had ended: it stays FINISHED
         assert status == "FINISHED", (out, err)
         pytest.skip("the run ended before the signal")
@@ -278,11 +276,10 @@ def test_ctrl_c_while_the_store_is_created_then_two_first_runs_at_once_are_both_
             line = proc.stderr.readline()
         assert line, proc.communicate()
         time.sleep(0.2)  # inside MLflow's schema migrations (about 1 s since the store is built unsynced)
-        seconds, _, err = signal_and_wait(proc, signal.SIGINT)
+        _, err = signal_and_wait(proc, signal.SIGINT)
     finally:
         stop(proc)
     assert proc.returncode == 130, err
-    assert seconds < 2, seconds
     _assert_clean(err)
     assert not (tmp_path / "mlflow.db").exists() and not list(tmp_path.glob(".mlflow.db.creating-*"))
 
