@@ -33,15 +33,16 @@ def command(cwd: Path, *args: str, timeout: float = 300) -> subprocess.Completed
     )
 
 
-def start(cwd: Path, *args: str, module: str = "mcq") -> subprocess.Popen:
-    """``python -m <module> args`` as the leader of a new process group, as a shell starts a job."""
+def start(cwd: Path, *args: str, module: str = "mcq", extra_env: dict[str, str] | None = None) -> subprocess.Popen:
+    """``python -m <module> args`` as the leader of a new process group, as a shell starts a job
+    (``extra_env``: variables set for it on top of this process's environment)."""
     return subprocess.Popen(
         [sys.executable, "-m", module, *args],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=env(),
+        env={**env(), **(extra_env or {})},
         start_new_session=True,
     )
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -227,21 +228,46 @@ def test_a_signal_during_start_up_exits_cleanly_and_leaves_no_run(tmp_path, temp
     wait_for(lambda: session_processes(proc.pid) == [], timeout=10)  # its tracking child ended with it
 
 
+def _accepted(server: socket.socket) -> socket.socket | None:
+    """A connection the (non-blocking) listening ``server`` has taken, if one is waiting."""
+    try:
+        return server.accept()[0]
+    except BlockingIOError:
+        return None
+
+
 @pytest.mark.slow
 def test_ctrl_c_while_artifacts_are_logged_kills_the_run(tmp_path, template):
+    """The run's artifacts go to an HTTP artifact store (as to an MLflow server or S3) that takes
+    the first upload and never answers it: the command is held inside its artifact logging,
+    after training and the summary metrics, until Ctrl-C comes. No race: it cannot end first."""
     db = copy_store(template, tmp_path)
-    # Short training, then the summary metrics, the npz files and four figures.
-    proc = start(tmp_path, "modality=fm3", "discretizer.bins=25", "run.max_episodes=3000", "run.wins_to_solve=10000")
-    try:
-        wait_for(lambda: metric_count(db, "steps_total"), proc=proc, poll=0.01)
-        out, err = signal_and_wait(proc, signal.SIGINT)
-    finally:
-        stop(proc)
+    with socket.create_server(("127.0.0.1", 0)) as artifact_store:
+        artifact_store.setblocking(False)
+        location = f"http://127.0.0.1:{artifact_store.getsockname()[1]}/artifacts"
+        MlflowClient(f"sqlite:///{db}").create_experiment("mcq", artifact_location=location)
+        # Short training, then the summary metrics, the npz files and the figures, then their upload, which waits
+        # for the store's answer (MLFLOW_HTTP_REQUEST_TIMEOUT past mcq's 5 s bound: only the signal ends the wait).
+        args = ("modality=fm3", "discretizer.bins=25", "run.max_episodes=3000", "run.wins_to_solve=10000")
+        proc = start(tmp_path, *args, extra_env={"MLFLOW_HTTP_REQUEST_TIMEOUT": "600"})
+        upload = None
+        try:
+            upload = wait_for(lambda: _accepted(artifact_store), proc=proc)
+            upload.settimeout(60)
+            request = b""
+            while b"\r\n" not in request:  # the upload's request line: its answer is what the command waits for
+                chunk = upload.recv(65536)
+                assert chunk, f"the connection closed before a request line: {request!r}"
+                request += chunk
+            _, err = signal_and_wait(proc, signal.SIGINT)
+        finally:
+            stop(proc)
+            if upload is not None:
+                upload.close()
     [(run_id, status)] = runs(db)
+    assert request.startswith(f"PUT /artifacts/{run_id}/artifacts/".encode()), request
+    assert metric_count(db, "steps_total") == 1  # the summary was logged before the artifacts
     _assert_clean(err)
-    if proc.returncode == 0:  # the signal came after the run had ended: it stays FINISHED
-        assert status == "FINISHED", (out, err)
-        pytest.skip("the run ended before the signal")
     assert proc.returncode == 130 and status == "KILLED", err
     assert f"run {run_id} marked KILLED" in err
 
