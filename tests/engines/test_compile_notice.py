@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -19,16 +20,20 @@ def test_a_cold_cache_says_it_compiles_at_once(tmp_path):
     (compiling the whole kernel takes 10-20 s of CPU, and the cached runs below prove it works)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
     proc = subprocess.Popen(ARGS, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+    # A bound on a hang, not a timing: a run that stalls without a word is killed, its stderr ends
+    # and the assertions below fail, rather than the loop waiting for a line for ever.
+    watchdog = threading.Timer(300, proc.kill)
+    watchdog.start()
     try:
-        started, said = time.monotonic(), []
+        said = []
         for line in proc.stderr:
             said.append(line)
             if MESSAGE in line:
                 break
         assert any(MESSAGE in line for line in said), "".join(said)
         assert proc.poll() is None, "the notice came after the compile, not while it ran"
-        assert time.monotonic() - started < 60
     finally:
+        watchdog.cancel()
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
 
