@@ -125,12 +125,12 @@ def _match(row, direct):
     solved = e[np.isfinite(e)]
     assert row["n"] == e.size
     assert row["n_solved"] == solved.size
-    if solved.size * 2 > e.size:  # the median is a solved run's value
-        assert row["median"] == pytest.approx(np.median(e) if np.isfinite(np.median(e)) else np.inf)
-    elif solved.size * 2 < e.size:
-        assert row["median"] == "inf"
-    if solved.size:
-        assert row["mean_solved"] == pytest.approx(solved.mean())
+    # unsolved runs count as never solving: the median is a solved run's value when more than half
+    # solved, "inf" (report.json's word for it) when half or more did not
+    median = np.median(e)
+    assert row["median"] == (pytest.approx(median) if np.isfinite(median) else "inf")
+    # of the solved runs; null in report.json when none solved
+    assert row["mean_solved"] == (pytest.approx(solved.mean()) if solved.size else None)
     assert row["best_streak_max"] == max(direct["streak"])
     assert row["mean_reward_before_solve"] == pytest.approx(np.mean(direct["before"]))
 
@@ -191,8 +191,8 @@ def test_exp3_report_sections_figures_statistics_and_claims(store, capsys):
     sims = [s for s in report["similarity"] if s["scope"] == "all modalities"]
     solved = {m: sum(np.isfinite(direct[k]["e"]).sum() for k in direct if k[0] == m) for m in ("fm0", "fm2", "fm4")}
     expected = sorted(m for m, n in solved.items() if n >= 3)
-    if len(expected) >= 2:
-        assert sims[0]["groups"] == expected and 0 <= sims[0]["pooled_within"] <= 1
+    assert len(expected) >= 2, solved  # EXP3 is made so: two modalities' agents all solve, to be compared
+    assert sims[0]["groups"] == expected and 0 <= sims[0]["pooled_within"] <= 1
     # the report's own MLflow run
     client = MlflowClient(store[1])
     ids = [e.experiment_id for e in client.search_experiments()]
@@ -208,7 +208,7 @@ def test_exp2_report_draws_the_decay_figures_and_sets_a_study_beside_the_paper(s
     out, report = _report(store, "exp2", capsys)
     _, figures = _check_page(out, report)
     assert {"fig5_epsilon.png", "fig6_reward.png", "fig7_solve.png"} <= figures
-    assert report["varying"] == ["decay"] and report["runs"] == 4
+    assert report["varying"] == ["decay"] and report["runs"] == 4 and len(report["table"]) == 2
     direct = _direct(store[1], "exp2")
     for row in report["table"]:
         (key,) = [k for k in direct if float(k[3]) == row["decay"]]
@@ -255,25 +255,26 @@ def test_exp1_report_draws_the_grid(store, capsys):
 
 
 @pytest.mark.parametrize(
-    "args, fragment",
+    "args, fragments",
     [
-        (["experiment=exp9"], "experiment=exp9 is not allowed; no finished runs tagged experiment=exp9"),
+        (
+            ["experiment=exp9"],
+            ("experiment=exp9 is not allowed; no finished runs tagged experiment=exp9", "allowed: exp1, exp2, exp3"),
+        ),
         (
             ["experiment=exp3", "colour=red"],
-            "colour=red is not allowed; unknown key; allowed: experiment, study, tracking.uri",
+            ("colour=red is not allowed; unknown key; allowed: experiment, study, tracking.uri",),
         ),
-        (["experiment=exp3", "seed=x"], "seed=x is not allowed; allowed: an integer run seed"),
-        (["experiment=exp3", "seed=99"], "seed=99 is not allowed; allowed: a seed of"),
-        (["experiment=exp3", "log=maybe"], "log=maybe is not allowed; allowed: true, false"),
-        ([], "experiment=(missing) is not allowed; allowed: exactly one of experiment="),
-        (["experiment=exp3", "study=tuned-fm0"], "allowed: exactly one of"),
+        (["experiment=exp3", "seed=x"], ("seed=x is not allowed; allowed: an integer run seed",)),
+        (["experiment=exp3", "seed=99"], ("seed=99 is not allowed; allowed: a seed of",)),
+        (["experiment=exp3", "log=maybe"], ("log=maybe is not allowed; allowed: true, false",)),
+        ([], ("experiment=(missing) is not allowed; allowed: exactly one of experiment=",)),
+        (["experiment=exp3", "study=tuned-fm0"], ("allowed: exactly one of",)),
     ],
 )
-def test_bad_report_input_is_one_line_exit_2(store, capsys, tmp_path, args, fragment):
+def test_bad_report_input_is_one_line_exit_2(store, capsys, tmp_path, args, fragments):
     code = report_main([*args, f"tracking.uri={store[1]}", f"out={tmp_path / 'r'}"])
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and lines[0].startswith("mcq.report: error: "), err
-    assert fragment in lines[0]
-    if args == ["experiment=exp9"]:
-        assert "allowed: exp1, exp2, exp3" in lines[0]
+    assert all(fragment in lines[0] for fragment in fragments), lines[0]
