@@ -147,9 +147,9 @@ def test_fixed_budget_iqm_and_its_interval_match_a_recomputation_from_the_artifa
             vectorized=False,
             rng=np.random.default_rng(0),
         )
-        lo, hi = boot.confidence_interval
-        if np.ptp(s) > 0:
-            assert row["ci"] == pytest.approx([lo, hi], abs=1e-12)
+        # runs that all tie leave nothing to resample: the interval is the point, as the report documents
+        lo, hi = boot.confidence_interval if np.ptp(s) > 0 else (s[0], s[0])
+        assert row["ci"] == pytest.approx([lo, hi], abs=1e-12)
         assert row["ci"][0] <= row["iqm"] <= row["ci"][1]
     p = report["criteria"]["improvement"][0]
     x, y = scores[p["x"]], scores[p["y"]]
