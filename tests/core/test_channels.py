@@ -44,13 +44,15 @@ def test_physical_bounds_contain_every_delta_of_ordinary_steps():
     env = FeedbackChannels(gym.make("MountainCar-v0"), CHANNELS)
     rng = np.random.default_rng(0)
     env.reset(seed=1)
+    ordinary = 0
     for _ in range(2000):
         obs, _, term, trunc, _ = env.step(int(rng.integers(3)))
         wall = env.last_observation[0] <= np.float32(-1.2)
-        if not wall:
-            assert np.all(obs[4:] >= low[4:] - 1e-7) and np.all(obs[4:] <= high[4:] + 1e-7), obs
+        assert wall or (np.all(obs[4:] >= low[4:] - 1e-7) and np.all(obs[4:] <= high[4:] + 1e-7)), obs
+        ordinary += not wall
         if term or trunc:
             env.reset()
+    assert ordinary >= 1000  # the steps checked: most of them (a step into the wall is no ordinary one)
 
 
 def test_paper_bounds_double_the_deltas():

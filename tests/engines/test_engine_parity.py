@@ -111,6 +111,10 @@ def _both(compose, *overrides):
     return results["gym"], results["fast"]
 
 
+def _bytes(array):
+    return None if array is None else array.tobytes()
+
+
 def assert_same_run(a, b):
     """Every field of two results bit for bit, except which engine ran and how long it took."""
     assert (a.engine, b.engine) == ("gym", "fast")
@@ -123,15 +127,14 @@ def assert_same_run(a, b):
     for t in (a.trajectories, b.trajectories):
         assert (t.x.dtype, t.v.dtype, t.action.dtype) == ("float32", "float32", "int8")
     assert a.q_table.equals(b.q_table) and a.q_table.dense == b.q_table.dense
-    if a.q_table.dense:
-        assert a.q_table.full.tobytes() == b.q_table.full.tobytes()
+    assert _bytes(a.q_table.full) == _bytes(b.q_table.full)  # a dense table's unvisited rows too (sparse: None)
     assert sorted(a.snapshots) == sorted(b.snapshots)
     for k in a.snapshots:
         assert a.snapshots[k].equals(b.snapshots[k]), f"snapshot {k}"
     assert a.q_table_bytes == b.q_table_bytes and a.states_visited == b.states_visited
     assert (a.evaluation is None) == (b.evaluation is None)
-    if a.evaluation is not None:  # the greedy evaluations too (the default config evaluates)
-        assert a.evaluation.equals(b.evaluation)
+    assert a.evaluation is not None  # every run compared here evaluates (the default config does)
+    assert a.evaluation.equals(b.evaluation)  # the greedy evaluations too
 
 
 @pytest.mark.parametrize("case", cases(CASES, QUICK))
