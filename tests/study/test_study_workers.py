@@ -39,11 +39,10 @@ def check_budget(url, mlflow_uri, n, workers, name="tuned-fm0"):
     assert counts.get("RUNNING", 0) == 0, counts
     counted = counts.get("COMPLETE", 0) + counts.get("PRUNED", 0)
     assert n <= counted <= n + workers - 1, counts
-    if mlflow_uri:
-        parents, kids = children(mlflow_uri)
-        assert len(parents) == 1 and parents[0].info.status in ("FINISHED", "KILLED"), parents
-        numbers = sorted(int(r.data.tags["optuna.trial"]) for r in kids)
-        assert numbers == sorted(t.number for t in ts if t.state.name != "WAITING")  # once each
+    parents, kids = children(mlflow_uri)
+    assert len(parents) == 1 and parents[0].info.status in ("FINISHED", "KILLED"), parents
+    numbers = sorted(int(r.data.tags["optuna.trial"]) for r in kids)
+    assert numbers == sorted(t.number for t in ts if t.state.name != "WAITING")  # once each
     return ts
 
 
