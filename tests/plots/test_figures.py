@@ -65,6 +65,7 @@ def test_q_table_figure_masks_unvisited_cells_and_labels_units(runs, name, unit)
 def test_trajectory_panels_draw_at_most_twelve_episodes_and_say_so(runs):
     r = runs["fm0"]  # 47 recorded episodes: 16 per third
     fig = trajectory_figure(r)
+    assert len(fig.axes) == 3  # one panel a third: the loop below checks each
     for ax in fig.axes:
         paths = [line for line in ax.lines if line.get_linestyle() != "None" and len(line.get_xdata()) > 2]
         assert len(paths) == MAX_LINES

@@ -101,6 +101,7 @@ def reported(tmp_path_factory, mlflow_template):
         runs.setdefault(cfg["modality"]["name"], []).append((cfg, won, ev))
     for items in runs.values():
         items.sort(key=lambda item: item[0]["run"]["seed"])  # the report's order of the runs
+    assert {m: len(items) for m, items in runs.items()} == {"fm0": 5, "fm2": 5}  # what the tests loop over
     return report, runs
 
 
