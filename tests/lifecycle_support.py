@@ -33,28 +33,31 @@ def command(cwd: Path, *args: str, timeout: float = 300) -> subprocess.Completed
     )
 
 
-def start(cwd: Path, *args: str, module: str = "mcq") -> subprocess.Popen:
-    """``python -m <module> args`` as the leader of a new process group, as a shell starts a job."""
+def start(cwd: Path, *args: str, module: str = "mcq", extra_env: dict[str, str] | None = None) -> subprocess.Popen:
+    """``python -m <module> args`` as the leader of a new process group, as a shell starts a job
+    (``extra_env``: variables set for it on top of this process's environment)."""
     return subprocess.Popen(
         [sys.executable, "-m", module, *args],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=env(),
+        env={**env(), **(extra_env or {})},
         start_new_session=True,
     )
 
 
-def signal_and_wait(proc: subprocess.Popen, signum: int, timeout: float = 60) -> tuple[float, str, str]:
-    """Signal the process group; returns the seconds until the process ended, stdout and stderr."""
-    sent = time.monotonic()
+def signal_and_wait(proc: subprocess.Popen, signum: int, timeout: float = 60) -> tuple[str, str]:
+    """Signal the process group and wait for the process to end; returns its stdout and stderr.
+
+    ``timeout`` is generous: it bounds a hang (``subprocess.TimeoutExpired`` fails the test) and
+    is no timing; no test asserts how long something took (timings are ``python -m mcq.bench``'s).
+    """
     os.killpg(proc.pid, signum)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        return proc.communicate(timeout=timeout)
     finally:
         stop(proc)
-    return time.monotonic() - sent, out, err
 
 
 def stop(proc: subprocess.Popen) -> None:

@@ -101,6 +101,7 @@ def reported(tmp_path_factory, mlflow_template):
         runs.setdefault(cfg["modality"]["name"], []).append((cfg, won, ev))
     for items in runs.values():
         items.sort(key=lambda item: item[0]["run"]["seed"])  # the report's order of the runs
+    assert {m: len(items) for m, items in runs.items()} == {"fm0": 5, "fm2": 5}  # what the tests loop over
     return report, runs
 
 
@@ -147,9 +148,9 @@ def test_fixed_budget_iqm_and_its_interval_match_a_recomputation_from_the_artifa
             vectorized=False,
             rng=np.random.default_rng(0),
         )
-        lo, hi = boot.confidence_interval
-        if np.ptp(s) > 0:
-            assert row["ci"] == pytest.approx([lo, hi], abs=1e-12)
+        # runs that all tie leave nothing to resample: the interval is the point, as the report documents
+        lo, hi = boot.confidence_interval if np.ptp(s) > 0 else (s[0], s[0])
+        assert row["ci"] == pytest.approx([lo, hi], abs=1e-12)
         assert row["ci"][0] <= row["iqm"] <= row["ci"][1]
     p = report["criteria"]["improvement"][0]
     x, y = scores[p["x"]], scores[p["y"]]
