@@ -47,9 +47,9 @@ def test_physical_bounds_contain_every_delta_of_ordinary_steps():
     ordinary = 0
     for _ in range(2000):
         obs, _, term, trunc, _ = env.step(int(rng.integers(3)))
-        wall = env.last_observation[0] <= np.float32(-1.2)
-        assert wall or (np.all(obs[4:] >= low[4:] - 1e-7) and np.all(obs[4:] <= high[4:] + 1e-7)), obs
-        ordinary += not wall
+        at_left_bound = env.last_observation[0] <= np.float32(-1.2)
+        assert at_left_bound or (np.all(obs[4:] >= low[4:] - 1e-7) and np.all(obs[4:] <= high[4:] + 1e-7)), obs
+        ordinary += not at_left_bound
         if term or trunc:
             env.reset()
     assert ordinary >= 1000  # the steps checked: most of them (a step into the wall is no ordinary one)
