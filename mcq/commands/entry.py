@@ -121,6 +121,10 @@ def run(app: App, argv: list[str] | None = None) -> int:
                 exc.killed_runs = app.end_orphans()
         code = signals.interrupted(exc, app.prog)
     finally:
+        from mcq.tracking.store import release
+
+        with signals.deferred():
+            release()  # also when the command ends by a signal, which skips the exit handlers
         if entry_point:
             # Spare the interpreter's final garbage collection a walk over MLflow's and
             # matplotlib's objects (about a second of every run); the process exits next.

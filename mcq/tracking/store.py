@@ -16,8 +16,9 @@ its caller:
   first runs at once collide (``duplicate column name``), and an interrupted creation leaves
   a file no later run can open. Here creation holds a lock file beside the database (MLflow's
   own ``ExclusiveFileLock``), builds the schema in a file aside and moves it into place, so a
-  store is either absent or whole. It stays in SQLite's default rollback-journal mode, so the
-  ``.db`` file alone is always the whole store (to copy, or to read from a read-only folder).
+  store is either absent or whole. While mcq writes to it, the file is in SQLite's WAL mode,
+  for a sweep's workers that write to it at once, and back in the rollback journal when the
+  last process using it ends (:func:`release`): at rest the ``.db`` file alone is the store.
 - **One client per URI and process**, safe to inherit through a fork (:func:`mlflow_client`).
 - **Orphans.** A run records its host and process (:func:`process_tags`). A process killed
   by SIGKILL cannot end its run; the next command that opens the store marks as KILLED every
@@ -26,6 +27,7 @@ its caller:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import importlib.util
@@ -47,6 +49,7 @@ __all__ = [
     "faults",
     "describe",
     "end_orphans",
+    "release",
     "orphans_ended",
     "process_tags",
     "killed_reason",
@@ -95,7 +98,12 @@ def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+WAL_SWITCH_SECONDS = 0.2
+"""How long the switch of a SQLite store's journal waits for another process using it."""
+
 _opened: set[str] = set()
+_written: set[Path] = set()
+"""The SQLite stores this process has put in WAL mode, which :func:`release` puts back."""
 _orphans: dict[str, list[str]] = {}
 """The runs :func:`end_orphans` ended when this process first opened each store."""
 
@@ -205,9 +213,11 @@ def _check_sqlite(uri: str, path: Path, echo, create: bool) -> None:
     try:
         if path.exists() and path.stat().st_size > 0:
             _check_sqlite_file(uri, path)
+            _write_ahead(path)
             return
         echo(f"mcq: creating the MLflow store {shown} (its first run; this takes a few seconds)")
         _create_sqlite(path.resolve())
+        _write_ahead(path)
     finally:
         lock.__exit__(None, None, None)
 
@@ -271,6 +281,60 @@ def _fsync(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def release() -> None:
+    """Close this process's connections to its stores, and put its SQLite stores back at rest.
+
+    Every process that opened a store calls it as it ends (an exit handler; a sweep's forked
+    workers, which end by ``os._exit``, explicitly). A store goes back to SQLite's rollback
+    journal unless another process still uses it (then the last one does): at rest the ``.db``
+    file alone is the whole store, which a copy or a reader in a read-only folder needs (a WAL
+    database is read through a ``-shm`` file beside it).
+    """
+    for engine in _engines():
+        try:
+            engine.dispose()
+        except Exception:  # a store that failed: its connections go with the process
+            pass
+    while _written:
+        path = _written.pop()
+        if path.exists():
+            _journal(path, "DELETE")
+
+
+def _write_ahead(path: Path) -> None:
+    """Put the SQLite file in WAL mode while mcq writes to it (a property of the file).
+
+    A sweep's workers write to one store at once. In the rollback journal every commit
+    creates, syncs and deletes a journal, and a writer blocks the others' reads; MLflow commits
+    about 15 times a run, so the 320 short jobs of ``exp1`` took 40 s in rollback mode and 28 s
+    in WAL mode on two workers. Commits stay fully synced. WAL needs the processes on one
+    machine (shared memory beside the file), which a SQLite store already does; many machines
+    share a tracking server instead. A store that another process holds in a transaction at
+    that moment stays as it is and works the same, only slower.
+    """
+    _release_at_exit()
+    _written.add(path.resolve())
+    _journal(path, "WAL")
+
+
+@functools.cache
+def _release_at_exit() -> None:
+    atexit.register(release)
+
+
+def _journal(path: Path, mode: str) -> None:
+    import sqlite3
+
+    try:
+        conn = sqlite3.connect(path, timeout=WAL_SWITCH_SECONDS)
+        try:
+            conn.execute(f"PRAGMA journal_mode={mode}")
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        pass  # in use by another process, or a file MLflow will refuse in its own words next
 
 
 def _probe_database(uri: str, target: str) -> None:
@@ -485,7 +549,14 @@ def _drop_inherited_connections() -> None:
     keeps one engine per database URI in ``SqlAlchemyStore._engine_map``, a private name: the
     ``mlflow`` bound in pyproject.toml pins the major version this was checked on.
     """
+    for engine in _engines():
+        engine.dispose(close=False)
+    _written.clear()  # the parent's to put back
+
+
+def _engines() -> list:
+    engines = []
     for module, name in _SQL_STORES:
         store = getattr(sys.modules.get(module), name, None)
-        for engine in list(getattr(store, "_engine_map", {}).values()):
-            engine.dispose(close=False)
+        engines += list(getattr(store, "_engine_map", {}).values())
+    return engines

@@ -274,6 +274,10 @@ def _serve(launcher: ForkedLauncher, conn, parent: int) -> None:
                 pass
     except (EOFError, OSError):  # the launching process is gone
         pass
+    finally:
+        from mcq.tracking.store import release
+
+        release()  # the worker ends by os._exit, without exit handlers
 
 
 def _picklable(ret: JobReturn) -> JobReturn:
