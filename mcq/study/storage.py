@@ -8,6 +8,13 @@ blocking readers and a commit costs no fsync (a crash may lose the last commits,
 the file). ``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick
 psycopg 3). A storage that cannot be reached or written is one line within seconds
 (:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries.
+
+Optuna changes a trial's state by reading it, then writing it (``set_trial_state_values``),
+relying on ``SELECT ... FOR UPDATE``, which SQLite ignores; and pysqlite opens the transaction
+only at the write. Two workers that ask at one moment would both take the same WAITING trial
+(a resume's re-queued ones, a grid's points), run it twice, and the second to finish would meet
+``ValueError: Cannot tell a COMPLETE trial``. On SQLite every change of a trial's state is
+therefore one step across processes (:class:`_Storage`).
 """
 
 from __future__ import annotations
@@ -72,6 +79,33 @@ def shown_url(url: str) -> str:
     return make_url(url).render_as_string(hide_password=True)
 
 
+@contextlib.contextmanager
+def _flocked(lock: Path | None):
+    """An exclusive ``flock`` on the file ``lock`` for the block (none when None)."""
+    with contextlib.ExitStack() as held:
+        if lock is not None:
+            fcntl.flock(held.enter_context(open(lock, "a")), fcntl.LOCK_EX)  # released as it closes
+        yield
+
+
+class _Storage(optuna.storages.RDBStorage):
+    """Optuna's RDB storage, with a trial's change of state one step across processes on SQLite
+    (see the module doc).
+
+    ``state_lock`` is a file beside the database (SQLite's processes share a machine); only the
+    state changes take it, a few per trial, each a short transaction: a worker stopped while it
+    holds the lock stalls the others' next ask or tell, not their training.
+    """
+
+    def __init__(self, *args, state_lock: Path | None = None, **kwargs):
+        self.state_lock = state_lock
+        super().__init__(*args, **kwargs)
+
+    def set_trial_state_values(self, trial_id, state, values=None) -> bool:
+        with _flocked(self.state_lock):
+            return super().set_trial_state_values(trial_id, state, values)
+
+
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
     """Optuna's re-run of a stale trial, skipping one that another process has queued again already.
 
@@ -89,9 +123,7 @@ class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
         self.lock = lock
 
     def __call__(self, study, trial) -> None:
-        with contextlib.ExitStack() as held:
-            if self.lock is not None:
-                fcntl.flock(held.enter_context(open(self.lock, "a")), fcntl.LOCK_EX)  # released as it closes
+        with _flocked(self.lock):
             queued = study.get_trials(deepcopy=False)
             if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
                 super().__call__(study, trial)
@@ -131,12 +163,13 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         raise StorageDown(url, exc) from None
     for attempt in range(5):
         try:
-            storage = optuna.storages.RDBStorage(
+            storage = _Storage(
                 url,
                 engine_kwargs={"connect_args": connect_args},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
                 heartbeat_stale_trial_callback=_RetryOnce(path and path.with_name(f"{path.name}.retry.lock")),
+                state_lock=path and path.with_name(f"{path.name}.state.lock"),
             )
             break
         except sqlalchemy.exc.SQLAlchemyError as exc:

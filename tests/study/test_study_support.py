@@ -62,6 +62,20 @@ def start_command(tmp_path, args, log_name="run.log") -> subprocess.Popen:
     )
 
 
+def own_lines(stderr: str) -> list[str]:
+    """The non-blank lines of a command's stderr, less Optuna's ExperimentalWarnings (each with its
+    source line), which every study command shows once as it opens the storage (mcq.study.storage)."""
+    out, warned = [], False
+    for line in stderr.splitlines():
+        if warned and line.startswith(" "):
+            warned = False
+            continue
+        warned = "ExperimentalWarning: " in line
+        if not warned and line.strip():
+            out.append(line)
+    return out
+
+
 def signal_group(proc: subprocess.Popen, sig) -> None:
     try:
         os.killpg(proc.pid, sig)
@@ -134,6 +148,7 @@ __all__ = [
     "parsed",
     "run_command",
     "start_command",
+    "own_lines",
     "signal_group",
     "load",
     "trials",

@@ -10,6 +10,7 @@ MLflow child run per finished trial.
 from __future__ import annotations
 
 import os
+import re
 import sqlite3
 import time
 
@@ -17,6 +18,7 @@ import pytest
 from test_study_support import (
     children,
     load,
+    own_lines,
     run_command,
     signal,
     signal_group,
@@ -263,3 +265,72 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
     check_budget(url, mlflow_uri, 8, workers=2)
+
+
+def test_a_killed_group_then_a_resume_runs_each_queued_trial_in_one_worker(tmp_path):
+    # A grid on SQLite: every point is a WAITING trial, and the killed command's running ones are
+    # queued again, so the resume's two workers take queued trials at the same moments throughout.
+    url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study=paper_grid", "study.workers=2", *SLOW, "run.max_episodes=20")
+    proc = start_command(tmp_path, args, "first.log")
+    try:
+        wait_for(  # its parent run made, which the resume reopens (else the resume waits for it, 60 s)
+            lambda: (
+                children(mlflow_uri)[0]
+                and (n := states(trials(url, "paper_grid-fm0"))).get("COMPLETE")
+                and n.get("RUNNING", 0) >= 2
+            ),
+            120,
+            "the parent run, a complete trial and two running ones",
+            proc,
+        )
+    finally:
+        signal_group(proc, signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert states(trials(url, "paper_grid-fm0")).get("RUNNING")
+    p = run_command(tmp_path, args)
+    assert p.returncode == 0 and own_lines(p.stderr) == [], p.stdout + p.stderr
+    assert "Traceback" not in p.stdout + p.stderr and "stopped:" not in p.stdout
+    told = re.findall(r"paper_grid-fm0 trial (\d+): ", p.stdout)
+    assert len(told) == len(set(told)), p.stdout  # no trial run by both workers
+    ts = check_budget(url, mlflow_uri, 24, workers=2, name="paper_grid-fm0")
+    points = [tuple(sorted(t.params.items())) for t in ts if t.state.name == "COMPLETE"]
+    assert len(points) == len(set(points)) == 24  # every point once
+    (parent,), _ = children(mlflow_uri)
+    assert parent.info.status == "FINISHED"
+
+
+def _take_a_queued_trial(url, barrier, out) -> None:
+    import optuna
+
+    from mcq.study.storage import open_storage
+
+    study = optuna.load_study(study_name="queue", storage=open_storage(url, 1, 3))
+    barrier.wait()  # both ask at one instant
+    out.put(study._pop_waiting_trial_id())  # what study.ask() does first (Optuna's own method)
+
+
+def test_two_workers_asking_at_one_instant_on_sqlite_take_distinct_queued_trials(tmp_path):
+    import multiprocessing as mp
+
+    import optuna
+
+    from mcq.study.storage import open_storage
+
+    context = mp.get_context("fork")
+    for attempt in range(10):  # unserialised, two processes took one trial in about 4 of 10
+        url = f"sqlite:///{tmp_path / f'queue{attempt}.db'}"
+        storage = open_storage(url, 1, 3)
+        study = optuna.create_study(study_name="queue", storage=storage)
+        for x in range(3):
+            study.enqueue_trial({"x": x})
+        storage.engine.dispose()  # no connection crosses the fork
+        barrier, out = context.Barrier(2), context.Queue()
+        procs = [context.Process(target=_take_a_queued_trial, args=(url, barrier, out)) for _ in range(2)]
+        for p in procs:
+            p.start()
+        taken = [out.get(timeout=60) for _ in procs]
+        for p in procs:
+            p.join(timeout=60)
+        assert [p.exitcode for p in procs] == [0, 0]
+        assert None not in taken and len(set(taken)) == 2, (attempt, taken)
