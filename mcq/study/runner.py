@@ -3,16 +3,18 @@
 The same command again resumes: the study is found by name, and ``n_trials`` counts its
 COMPLETE + PRUNED trials. A resumed study must measure what it measured before (its
 fingerprint): two measurements in one study would make its best trial meaningless. Whatever
-ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before it exits.
+ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before it exits;
+a storage that stops answering ends it with one line (exit 1) and the parent run FAILED, which
+the resume reopens.
 """
 
 from __future__ import annotations
 
 import contextlib
-import functools
 import itertools
 import json
 import time
+import uuid
 from datetime import datetime
 
 import optuna
@@ -22,7 +24,7 @@ from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
-from mcq.study.storage import open_storage, resolve_url, shown_url
+from mcq.study.storage import StorageLost, lost_as_one_line, open_storage, resolve_url, shown_url
 from mcq.study.worker import WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
@@ -46,6 +48,7 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
             study.enqueue_trial(point)
         info = {
             "fingerprint": fingerprint,
+            "uid": uuid.uuid4().hex,  # tells this study from a later one of the same name (mcq.study.tracking)
             "definition": defn.definition,
             "modality": settings.modality.label,
             "objective": defn.describe_objective(settings),
@@ -106,6 +109,7 @@ def run_study(
     name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = interrupted = baseline = None
     with contextlib.ExitStack() as stack:
+        stack.enter_context(lost_as_one_line(url))  # whatever the storage raises leaves as its one line
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
         before = counted(study, FINISHED)
@@ -122,12 +126,17 @@ def run_study(
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
                 stack.enter_context(tracker)
+                stack.enter_context(lost_as_one_line(url))  # inside the run: it ends FAILED with that line
+                tracker.link()
                 echo(f"mcq.study: MLflow parent run {tracker.run_id} at {settings.tracking.uri}")
+
+        def tick() -> None:  # the command fails stale trials too: a stopped worker's, once the others are done
+            # a storage that does not answer is for the workers to meet; the command says so once they end
+            with contextlib.suppress(StorageLost), lost_as_one_line(url):
+                fail_stale(study, options.grace_seconds)
 
         try:
             if counted(study) < defn.n_trials:
-                # the command fails stale trials too: a stopped worker's, once the others are done
-                tick = functools.partial(fail_stale, study, options.grace_seconds)
                 for problem in run_workers(job, options.workers, echo, open_tracking, tick, storage.engine):
                     echo(f"mcq.study: {problem}")
             else:
@@ -151,6 +160,7 @@ def run_study(
         if interrupted is not None:
             echo("mcq.study: finished trials are kept: re-run the same command to resume")
             raise interrupted
+        reached = counted(study) >= defn.n_trials
     if tracker is not None:
         echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {settings.tracking.uri}")
-    return 0 if counted(study) >= defn.n_trials else 1
+    return 0 if reached else 1

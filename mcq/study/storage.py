@@ -7,7 +7,8 @@ runs in WAL mode with ``synchronous=NORMAL``, so that workers on one machine wri
 blocking readers and a commit costs no fsync (a crash may lose the last commits, never corrupt
 the file). ``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick
 psycopg 3). A storage that cannot be reached or written is one line within seconds
-(:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries.
+(:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries; one that
+stops answering while the study runs is one line too (:class:`StorageLost`, :func:`lost_as_one_line`).
 
 Optuna changes a trial's state by reading it, then writing it (``set_trial_state_values``),
 relying on ``SELECT ... FOR UPDATE``, which SQLite ignores; and pysqlite opens the transaction
@@ -33,7 +34,18 @@ from sqlalchemy.engine import make_url
 from mcq.core.settings import ConfigError
 from mcq.tracking.store import mlflow_uri
 
-__all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
+__all__ = [
+    "DEFAULT_STORAGE",
+    "RESUME",
+    "StorageDown",
+    "StorageLost",
+    "lost_cause",
+    "lost_as_one_line",
+    "resolve_url",
+    "open_storage",
+    "experimental_once",
+    "shown_url",
+]
 
 DEFAULT_STORAGE = "sqlite:///studies/storage/optuna.db"
 """Relative to the launch folder, like MLflow's default ``sqlite:///mlflow.db``."""
@@ -42,6 +54,7 @@ CONNECT_TIMEOUT_SECONDS = 5
 """How long a server may take to answer (so that a down one is reported within 15 s)."""
 SQLITE_LOCK_SECONDS = 60
 """How long a SQLite writer waits for another's lock (sqlite's 5 s is short for 2+ writers)."""
+RESUME = "run the same command again to resume"
 
 
 class StorageDown(RuntimeError):
@@ -49,8 +62,49 @@ class StorageDown(RuntimeError):
 
     def __init__(self, url: str, exc: BaseException):
         cause = getattr(exc, "orig", None) or exc
+        super().__init__(self.line(shown_url(url), cause, sqlite_path(url) is not None))
+
+    @staticmethod
+    def line(shown: str, cause: BaseException, sqlite: bool) -> str:
         problem = " ".join(str(cause).split())[:300] or type(cause).__name__
-        super().__init__(f"study.storage={shown_url(url)} cannot be used: {problem}")
+        return f"study.storage={shown} cannot be used: {problem}"
+
+
+class StorageLost(StorageDown):
+    """The storage stopped answering, or failed a write, while the study ran."""
+
+    @staticmethod
+    def line(shown: str, cause: BaseException, sqlite: bool) -> str:
+        # the driver's first line: psycopg2 adds hints on the next ones ("Is the server running ...")
+        problem = next((line.strip() for line in str(cause).splitlines() if line.strip()), type(cause).__name__)
+        what, remedy = ("the database failed", "fix it") if sqlite else ("the database does not answer", "start it")
+        return f"study.storage={shown}: {what} ({problem[:200]}); {remedy}, then {RESUME}"
+
+
+def lost_cause(exc: BaseException) -> BaseException | None:
+    """The driver's error behind ``exc`` when the storage itself failed (a connection refused or
+    cut, a file that cannot be written), else None. Optuna wraps it in ``StorageInternalError``,
+    and a handler that wrote to the storage again chains a second one."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, (sqlalchemy.exc.OperationalError, sqlalchemy.exc.InterfaceError)):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+@contextlib.contextmanager
+def lost_as_one_line(url: str):
+    """Raise a failure of the storage inside the block as :class:`StorageLost`, its one line."""
+    try:
+        yield
+    except StorageDown:
+        raise
+    except Exception as exc:
+        if (cause := lost_cause(exc)) is None:
+            raise
+        raise StorageLost(url, cause) from None
 
 
 def resolve_url(storage: str | None) -> str:
@@ -90,7 +144,7 @@ def _flocked(lock: Path | None):
 
 class _Storage(optuna.storages.RDBStorage):
     """Optuna's RDB storage, with a trial's change of state one step across processes on SQLite
-    (see the module doc).
+    (see the module doc), and a heartbeat that outlives a storage that does not answer for a while.
 
     ``state_lock`` is a file beside the database (SQLite's processes share a machine); only the
     state changes take it, a few per trial, each a short transaction: a worker stopped while it
@@ -104,6 +158,16 @@ class _Storage(optuna.storages.RDBStorage):
     def set_trial_state_values(self, trial_id, state, values=None) -> bool:
         with _flocked(self.state_lock):
             return super().set_trial_state_values(trial_id, state, values)
+
+    def record_heartbeat(self, trial_id: int) -> None:
+        """A beat the storage did not take is skipped: the thread beats on, and the worker's own next
+        write says whether the storage is back. Raised, it would end the thread with a traceback, and
+        the trial would go stale even if the storage answered again a moment later."""
+        try:
+            super().record_heartbeat(trial_id)
+        except Exception as exc:
+            if lost_cause(exc) is None:
+                raise
 
 
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):

@@ -7,6 +7,9 @@ process ids, and running it twice adds nothing. MLflow has no unique keys or loc
 commands ending together may both write a child for a trial, and both then keep the same one
 (terminated first, then the smallest run id). The parent's id is kept in the study per store;
 the command that created the study (Optuna lets exactly one) creates it, the others wait for it.
+The parent is tagged with the study's ``uid`` too: a command whose storage stopped answering
+between creating the parent and keeping its id (:meth:`StudyTracking.link`) leaves it unknown
+to the study, and the resume finds it by that tag instead of making a second parent.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ __all__ = ["mlflow_name", "StudyTracking"]
 
 PARENT_WAIT_SECONDS = 60
 """How long a command that did not create the study waits for its creator's parent run."""
+UID_TAG = "mcq.study_uid"
+"""The parent run's tag holding its study's ``uid`` (:data:`~mcq.study.definition.STUDY_ATTR`)."""
 _STATUS = {"COMPLETE": "FINISHED", "PRUNED": "FINISHED", "FAIL": "FAILED"}
 
 
@@ -47,11 +52,16 @@ class StudyTracking(RunTracker):
     ):
         self.tracking, self.study, self.defn = settings.tracking, study, defn
         self.child_tags = {k: v for k, v in run_tags(settings, settings.engine).items() if k != "engine"}
-        attr = parent_attr(self.tracking)
+        self.attr = attr = parent_attr(self.tracking)
+        info = study.user_attrs.get(STUDY_ATTR) or {}
+        run_id = study.user_attrs.get(attr)
+        if run_id is None and not created and info.get("uid"):
+            run_id = self._unlinked(info["uid"])
         deadline = time.monotonic() + (0 if created else PARENT_WAIT_SECONDS)
-        coming = (study.user_attrs.get(STUDY_ATTR) or {}).get("mlflow") == attr  # the creator tracks here too
-        while (run_id := study.user_attrs.get(attr)) is None and coming and time.monotonic() < deadline:
+        coming = info.get("mlflow") == attr  # the creator tracks here too
+        while run_id is None and coming and time.monotonic() < deadline:
             time.sleep(0.5)
+            run_id = study.user_attrs.get(attr)
         if run_id is not None:  # what RunTracker.__init__ sets, for a run that exists
             self.client = open_store(self.tracking.uri)  # its bounded waits and one-line faults, as every run's
             self.uri, self.figures, self.run_id = self.tracking.uri, False, run_id
@@ -68,10 +78,27 @@ class StudyTracking(RunTracker):
                 "study.sampler": defn.sampler.name,
                 "study.pruner": defn.pruner.name,
                 "study.n_trials": str(defn.n_trials),
+                **({UID_TAG: info["uid"]} if info.get("uid") else {}),
             }
             definition = {k: raw[k] for k in DEFINITION_KEYS if k in raw}
             super().__init__(self.tracking, study.study_name, {"study": definition, **run_cfg}, tags)
-            study.set_user_attr(attr, self.run_id)
+
+    def _unlinked(self, uid: str) -> str | None:
+        """The parent run of the study ``uid`` that an earlier command created but could not link."""
+        client = open_store(self.tracking.uri)
+        with faults(self.tracking.uri):
+            exp = client.get_experiment_by_name(self.tracking.experiment)
+            if exp is None:
+                return None
+            query = f"tags.`{UID_TAG}` = '{uid}' and tags.`mcq.kind` = 'study'"
+            runs = client.search_runs([exp.experiment_id], filter_string=query, max_results=1)
+        return runs[0].info.run_id if runs else None
+
+    def link(self) -> None:
+        """Keep the parent's id in the study. The command calls it once the run is in its exit stack,
+        so that a storage that fails here ends the run FAILED instead of leaving it RUNNING."""
+        if self.study.user_attrs.get(self.attr) != self.run_id:
+            self.study.set_user_attr(self.attr, self.run_id)
 
     def _children(self) -> dict[int, list]:
         out: dict[int, list] = {}
@@ -91,10 +118,12 @@ class StudyTracking(RunTracker):
 
     def sync(self) -> int:
         """Write a child run for each finished trial that has none; returns how many were written."""
+        # read before the MLflow calls, outside faults(): a storage error is not the tracking store's
+        states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+        finished = self.study.get_trials(deepcopy=False, states=states)
         with faults(self.uri, self.run_id):
             done = {n for n, runs in self._children().items() if any(r.info.status != "RUNNING" for r in runs)}
-            states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
-            new = [t for t in self.study.get_trials(deepcopy=False, states=states) if t.number not in done]
+            new = [t for t in finished if t.number not in done]
             for t in new:
                 self._log_child(t)
             for runs in self._children().values() if new else ():

@@ -44,9 +44,9 @@ from mcq.processes import signals
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
-from mcq.study.storage import open_storage
+from mcq.study.storage import StorageLost, lost_cause, open_storage
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "say"]
+__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "why_stopped", "say"]
 
 FAILURES_PER_TRIAL = 10
 say = functools.partial(print, flush=True)
@@ -65,6 +65,12 @@ class WorkerJob:
     run_cfg: dict
     creator: bool
     """Whether this command created the study: its workers take the seeds of a fresh study."""
+
+
+def why_stopped(exc: BaseException, url: str) -> str:
+    """Why a worker stopped, in one line: the storage's own line when it is the storage that failed."""
+    cause = lost_cause(exc)
+    return str(StorageLost(url, cause)) if cause is not None else f"{type(exc).__name__}: {exc}".splitlines()[0]
 
 
 def process_seed(job: WorkerJob, index: int) -> tuple[int, list[int]]:
@@ -155,7 +161,7 @@ def _process_main(job: WorkerJob, index: int, handlers: dict) -> None:
     except KeyboardInterrupt as exc:
         sys.exit(signals.exit_code(exc))
     except Exception as exc:
-        print(f"mcq.study: worker {index} stopped: {type(exc).__name__}: {exc}".splitlines()[0], flush=True)
+        print(f"mcq.study: worker {index} stopped: {why_stopped(exc, job.storage_url)}", flush=True)
         sys.exit(1)
 
 
@@ -208,16 +214,17 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
             signals.start(p)  # one that comes meanwhile reaches on_signal as each returns
         try:
             on_start()
-        except BaseException:
             for p in procs:
-                p.terminate()  # SIGTERM: each ends its trial as interrupted
+                while p.exitcode is None:
+                    p.join(job.heartbeat_seconds)
+                    if p.exitcode is None:
+                        tick()
+        except BaseException:  # no worker outlives the command
+            for p in (p for p in procs if p.pid is not None):
+                if p.exitcode is None:
+                    p.terminate()  # SIGTERM: each ends its trial as interrupted
                 p.join()
             raise
-        for p in procs:
-            while p.exitcode is None:
-                p.join(job.heartbeat_seconds)
-                if p.exitcode is None:
-                    tick()
     finally:
         for s, h in old.items():
             signal.signal(s, h)

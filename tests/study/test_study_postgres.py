@@ -1,4 +1,5 @@
-"""A study on a real PostgreSQL server, shared by two commands as two machines would share it.
+"""A study on a real PostgreSQL server, shared by two commands as two machines would share it,
+and the server stopped under a running study.
 
 The test starts its own server (initdb + pg_ctl into a tmp folder, on a free loopback port;
 as the 'postgres' user when run as root, since PostgreSQL refuses to run as root). It skips,
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import glob
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -16,8 +18,19 @@ import tempfile
 import time
 
 import pytest
-from test_study_support import children, run_command, study_args
-from test_study_workers import check_budget, distinct, start_two_at_once
+from test_study_support import (
+    children,
+    own_lines,
+    run_command,
+    signal,
+    signal_group,
+    start_command,
+    states,
+    study_args,
+    trials,
+    wait_for,
+)
+from test_study_workers import SLOW, check_budget, distinct, start_two_at_once
 
 pytestmark = [
     pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
@@ -39,8 +52,49 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+class Server:
+    """A PostgreSQL server of the test's own: started, stopped (``pg_ctl stop -m fast``, as an
+    administrator would) and started again on the same port and data."""
+
+    def __init__(self, bindir: str, root: str, as_user: list[str]):
+        self.bindir, self.root, self.as_user = bindir, root, as_user
+        self.data, self.port = os.path.join(root, "data"), _free_port()
+
+    def pg(self, *cmd, check=True):
+        return subprocess.run([*self.as_user, *cmd], capture_output=True, text=True, check=check, timeout=120)
+
+    def start(self) -> None:
+        self.pg(
+            f"{self.bindir}/pg_ctl",
+            "-D",
+            self.data,
+            "-l",
+            os.path.join(self.root, "server.log"),
+            "-w",
+            "-t",
+            "60",
+            "-o",
+            f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off",
+            "start",
+        )
+
+    def stop(self, mode: str = "fast", check=True) -> None:
+        self.pg(f"{self.bindir}/pg_ctl", "-D", self.data, "-m", mode, "-w", "stop", check=check)
+
+    def database(self, name: str, password: str | None = None) -> str:
+        """A new database ``name``; its URL (any password passes: the server trusts local connections)."""
+        import psycopg2
+
+        conn = psycopg2.connect(host="127.0.0.1", port=self.port, user="mcq", dbname="postgres")
+        conn.autocommit = True
+        conn.cursor().execute(f"CREATE DATABASE {name}")
+        conn.close()
+        user = f"mcq:{password}" if password else "mcq"
+        return f"postgresql+psycopg2://{user}@127.0.0.1:{self.port}/{name}"
+
+
 @pytest.fixture(scope="module")
-def postgres_url():
+def postgres():
     pytest.importorskip("psycopg2", reason="psycopg2 (the PostgreSQL driver, a dependency of mcq) is not installed")
     bindir = _pg_bin()
     if bindir is None:
@@ -62,36 +116,19 @@ def postgres_url():
             pytest.skip("running as root and runuser is missing, so the server cannot run as 'postgres'")
         os.chown(root, pg.pw_uid, pg.pw_gid)
         as_user = [runuser, "-u", "postgres", "--"]
-    data, port = os.path.join(root, "data"), _free_port()
-
-    def pg(*cmd, check=True):
-        return subprocess.run([*as_user, *cmd], capture_output=True, text=True, check=check, timeout=120)
-
-    pg(f"{bindir}/initdb", "-D", data, "-U", "mcq", "--auth=trust", "-E", "UTF8", "--no-sync")
-    pg(
-        f"{bindir}/pg_ctl",
-        "-D",
-        data,
-        "-l",
-        os.path.join(root, "server.log"),
-        "-w",
-        "-t",
-        "60",
-        "-o",
-        f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off",
-        "start",
-    )
+    server = Server(bindir, root, as_user)
+    server.pg(f"{bindir}/initdb", "-D", server.data, "-U", "mcq", "--auth=trust", "-E", "UTF8", "--no-sync")
+    server.start()
     try:
-        import psycopg2
-
-        conn = psycopg2.connect(host="127.0.0.1", port=port, user="mcq", dbname="postgres")
-        conn.autocommit = True
-        conn.cursor().execute("CREATE DATABASE studies")
-        conn.close()
-        yield f"postgresql+psycopg2://mcq@127.0.0.1:{port}/studies"
+        yield server
     finally:
-        pg(f"{bindir}/pg_ctl", "-D", data, "-m", "immediate", "-w", "stop", check=False)
+        server.stop("immediate", check=False)
         shutil.rmtree(root, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def postgres_url(postgres):
+    return postgres.database("studies")
 
 
 @pytest.mark.slow
@@ -126,3 +163,42 @@ def test_a_server_that_is_down_is_one_line_within_15_s(tmp_path):
     assert p.returncode == 1 and len(lines) == 1, p.stderr
     assert lines[0].startswith(f"mcq.study: error: study.storage=postgresql+psycopg2://mcq@127.0.0.1:{port}/studies")
     assert "cannot be used" in lines[0] and time.monotonic() - started < 15
+
+
+@pytest.mark.slow
+def test_a_server_stopped_mid_study_is_one_line_and_the_resume_goes_on_in_the_same_parent_run(tmp_path, postgres):
+    url = postgres.database("stopped", password="s3cret")  # a password, to see it masked
+    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=30", *SLOW, storage=url)  # past the parent's opening
+    proc = start_command(tmp_path, args, "first.log", "first.err")
+    stopped = False
+    try:
+        wait_for(
+            lambda: children(mlflow_uri)[0] and (n := states(trials(url))).get("COMPLETE") and n.get("RUNNING"),
+            120,
+            "the parent run, a complete trial and a running one",
+            proc,
+        )
+        postgres.stop()  # fast: the server ends every session now, mid-trial
+        stopped = True
+        code = proc.wait(timeout=120)
+    finally:
+        signal_group(proc, signal.SIGKILL)
+        if stopped:
+            postgres.start()  # also for the module's other tests
+    out, err = (tmp_path / "first.log").read_text(), (tmp_path / "first.err").read_text()
+    lines = own_lines(err)
+    assert code == 1 and len(lines) == 1, err
+    shown = f"postgresql+psycopg2://mcq:***@127.0.0.1:{postgres.port}/stopped"
+    pattern = rf"mcq\.study: error: study\.storage={re.escape(shown)}: the database does not answer \(.+\); "
+    assert re.fullmatch(pattern + "start it, then run the same command again to resume", lines[0]), lines[0]
+    assert "Traceback" not in out + err and "s3cret" not in out + err
+    (parent,), _ = children(mlflow_uri)
+    assert parent.info.status == "FAILED" and "the database does not answer" in parent.data.tags["error"]
+    assert "s3cret" not in parent.data.tags["optuna.storage"]
+    # The server back, the same command resumes: into the same parent run, which it ends FINISHED.
+    p = run_command(tmp_path, args)
+    assert p.returncode == 0 and own_lines(p.stderr) == [], p.stdout + p.stderr
+    check_budget(url, mlflow_uri, 30, workers=2)
+    (resumed,), _ = children(mlflow_uri)
+    assert resumed.info.run_id == parent.info.run_id and resumed.info.status == "FINISHED"

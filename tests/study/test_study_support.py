@@ -49,14 +49,16 @@ def run_command(tmp_path, args, timeout=150) -> subprocess.CompletedProcess:
     )
 
 
-def start_command(tmp_path, args, log_name="run.log") -> subprocess.Popen:
-    """The command in its own session, so that a signal can reach it and its workers as a terminal's would."""
+def start_command(tmp_path, args, log_name="run.log", err_name: str | None = None) -> subprocess.Popen:
+    """The command in its own session, so that a signal can reach it and its workers as a terminal's would;
+    its stderr into ``err_name`` when given, else into the log with its stdout."""
     log = open(tmp_path / log_name, "w")
+    err = open(tmp_path / err_name, "w") if err_name else subprocess.STDOUT
     return subprocess.Popen(
         [sys.executable, "-m", "mcq.study", *args],
         cwd=tmp_path,
         stdout=log,
-        stderr=subprocess.STDOUT,
+        stderr=err,
         env=env(),
         start_new_session=True,
     )
@@ -89,14 +91,16 @@ _STORAGES: dict = {}
 def load(url: str, name: str = "tuned-fm0"):
     """The study, through one storage per URL: a new one per read costs ~50 ms of CPU, and the
     tests poll every 0.2 s while the commands under test need both cores. It never creates
-    Optuna's tables (the command under test does)."""
+    Optuna's tables (the command under test does). A server's connections are checked as they are
+    taken from the pool, so that a read after the test restarted the server reconnects."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     if url not in _STORAGES:
+        engine = {} if url.startswith("sqlite") else {"pool_pre_ping": True}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            _STORAGES[url] = optuna.storages.RDBStorage(url, skip_table_creation=True)
+            _STORAGES[url] = optuna.storages.RDBStorage(url, skip_table_creation=True, engine_kwargs=engine)
     return optuna.load_study(study_name=name, storage=_STORAGES[url])
 
 
