@@ -9,6 +9,9 @@ the file). ``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 wou
 psycopg 3). A storage that cannot be reached or written is one line within seconds
 (:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries; one that
 stops answering while the study runs is one line too (:class:`StorageLost`, :func:`lost_as_one_line`).
+A server's pooled connection is checked as it is taken (SQLAlchemy's ``pool_pre_ping``): without
+it, the first write after a restart of the server goes to a connection the server has closed,
+and a worker stops although the server is back.
 
 Optuna changes a trial's state by reading it, then writing it (``set_trial_state_values``),
 relying on ``SELECT ... FOR UPDATE``, which SQLite ignores; and pysqlite opens the transaction
@@ -229,7 +232,7 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         try:
             storage = _Storage(
                 url,
-                engine_kwargs={"connect_args": connect_args},
+                engine_kwargs={"connect_args": connect_args, **({} if path else {"pool_pre_ping": True})},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
                 heartbeat_stale_trial_callback=_RetryOnce(path and path.with_name(f"{path.name}.retry.lock")),
