@@ -94,6 +94,7 @@ def validate(cfg) -> StudyCommand:
 
 def _job(command: StudyCommand) -> int:
     from mcq.study.storage import StorageDown
+    from mcq.study.worker import WorkerFailed
 
     try:
         if command.options.compare:
@@ -104,7 +105,7 @@ def _job(command: StudyCommand) -> int:
         from mcq.study.runner import run_study
 
         return run_study(*command)
-    except StorageDown as exc:  # StorageLost too: the storage stopped answering meanwhile
+    except (StorageDown, WorkerFailed) as exc:  # StorageLost too: the storage stopped answering meanwhile
         return fail(APP.prog, exc, EXIT_FAILED)
     except ConfigError as exc:  # found only once the storage is open (a changed study, no such study)
         return fail(APP.prog, exc)

@@ -3,9 +3,9 @@
 The same command again resumes: the study is found by name, and ``n_trials`` counts its
 COMPLETE + PRUNED trials. A resumed study must measure what it measured before (its
 fingerprint): two measurements in one study would make its best trial meaningless. Whatever
-ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before it exits;
-a storage that stops answering ends it with one line (exit 1) and the parent run FAILED, which
-the resume reopens.
+ends the invocation (done, Ctrl-C, SIGTERM, a worker's error), MLflow is brought up to date
+before it exits; a storage that stops answering ends it with one line (exit 1) and the parent
+run FAILED, which the resume reopens.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, pare
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
 from mcq.study.storage import StorageLost, lost_as_one_line, open_storage, resolve_url, shown_url
-from mcq.study.worker import WorkerJob, run_workers, say
+from mcq.study.worker import WorkerFailed, WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
@@ -108,6 +108,7 @@ def run_study(
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = interrupted = baseline = None
+    failed: list[tuple[int, str]] = []
     with contextlib.ExitStack() as stack:
         stack.enter_context(lost_as_one_line(url))  # whatever the storage raises leaves as its one line
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
@@ -137,12 +138,13 @@ def run_study(
 
         try:
             if counted(study) < defn.n_trials:
-                for problem in run_workers(job, options.workers, echo, open_tracking, tick, storage.engine):
+                lost, failed = run_workers(job, options.workers, echo, open_tracking, tick, storage.engine)
+                for problem in lost:
                     echo(f"mcq.study: {problem}")
             else:
                 open_tracking()
             _wait_for_running(study, options, echo)
-            if options.evaluate_baseline:
+            if options.evaluate_baseline and not failed:
                 echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
                 baseline = evaluate_baseline(study, defn, run_cfg)
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (mcq.processes.signals): the sync still runs
@@ -160,6 +162,8 @@ def run_study(
         if interrupted is not None:
             echo("mcq.study: finished trials are kept: re-run the same command to resume")
             raise interrupted
+        if failed:
+            raise WorkerFailed(failed)  # the parent run ends FAILED with it; the command exits 1
         reached = counted(study) >= defn.n_trials
     if tracker is not None:
         echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {settings.tracking.uri}")

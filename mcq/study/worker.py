@@ -20,11 +20,15 @@ Optuna cannot do it:
   worker, told only of a finished trial, ran on. One that arrives between two trials is taken
   as the next one starts to train: that trial ends interrupted and is queued again;
 - a study whose trials all fail by their own error would never reach its budget: the worker
-  stops after :data:`FAILURES_PER_TRIAL` x ``n_trials`` of them.
+  stops after :data:`FAILURES_PER_TRIAL` x ``n_trials`` of them;
+- a worker that stops by an error of its own (the storage lost, a bug) says why in one line and
+  hands that line to the command, which then ends non-zero (:class:`WorkerFailed`): the other
+  workers may finish the budget, but a failure must not read as a success.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import multiprocessing as mp
 import os
@@ -44,9 +48,9 @@ from mcq.processes import signals
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
-from mcq.study.storage import StorageLost, lost_cause, open_storage
+from mcq.study.storage import RESUME, StorageLost, lost_cause, open_storage
 
-__all__ = ["WorkerJob", "process_seed", "run_worker", "run_workers", "why_stopped", "say"]
+__all__ = ["WorkerJob", "WorkerFailed", "process_seed", "run_worker", "run_workers", "why_stopped", "say"]
 
 FAILURES_PER_TRIAL = 10
 say = functools.partial(print, flush=True)
@@ -65,6 +69,16 @@ class WorkerJob:
     run_cfg: dict
     creator: bool
     """Whether this command created the study: its workers take the seeds of a fresh study."""
+
+
+class WorkerFailed(RuntimeError):
+    """Workers stopped by their own error: ``failed`` is [(index, why)], the first one said."""
+
+    def __init__(self, failed: list[tuple[int, str]]):
+        (index, why), more = failed[0], len(failed) - 1
+        who = f"worker {index}" + (f" (and {more} more)" if more else "")
+        keep = "" if why.endswith(RESUME) else f"; finished trials are kept: {RESUME}"
+        super().__init__(f"{who} stopped: {why}{keep}")
 
 
 def why_stopped(exc: BaseException, url: str) -> str:
@@ -144,8 +158,9 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
                 objective.trial_id = None
 
 
-def _process_main(job: WorkerJob, index: int, handlers: dict) -> None:
-    """Entry point of a forked worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line).
+def _process_main(job: WorkerJob, index: int, handlers: dict, report) -> None:
+    """Entry point of a forked worker: exit 0 done, 130 or 143 interrupted, 1 failed (one line,
+    printed as it happens and sent on ``report``, the write end of a pipe, for the command's error).
 
     It starts with SIGINT and SIGTERM blocked and the command's ``on_signal`` installed (both
     inherited, see :func:`run_workers`): the command's own handlers go back first, and a signal
@@ -161,12 +176,17 @@ def _process_main(job: WorkerJob, index: int, handlers: dict) -> None:
     except KeyboardInterrupt as exc:
         sys.exit(signals.exit_code(exc))
     except Exception as exc:
-        print(f"mcq.study: worker {index} stopped: {why_stopped(exc, job.storage_url)}", flush=True)
+        why = why_stopped(exc, job.storage_url)
+        print(f"mcq.study: worker {index} stopped: {why}", flush=True)
+        with contextlib.suppress(OSError):
+            report.send(why)
         sys.exit(1)
 
 
-def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[str]:
-    """Run ``n`` workers (in this process for one) and wait for all; returns what went wrong with any.
+def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> tuple[list[str], list[tuple[int, str]]]:
+    """Run ``n`` workers (in this process for one) and wait for all; returns (lost, failed): a line
+    for each worker killed by a signal from outside (its trial goes stale and is re-run, the study
+    goes on), and (index, why) for each that stopped by its own error (the command fails).
 
     ``on_start()`` runs while the worker processes start, so that this process's own set-up
     overlaps theirs; ``tick()`` every heartbeat while they run. SIGINT reaches the workers from
@@ -190,15 +210,22 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     """
     if n == 1:
         on_start()
-        run_worker(job, 0, echo)
-        return []
+        try:
+            run_worker(job, 0, echo)
+        except Exception as exc:
+            why = why_stopped(exc, job.storage_url)
+            echo(f"mcq.study: worker 0 stopped: {why}")
+            return [], [(0, why)]
+        return [], []
     from mcq.commands.run import warm_up
 
     # untracked (MLflow only after the fork), and before on_signal, so that Ctrl-C stops it as it would a run
     warm_up({**job.run_cfg, "tracking": {**job.run_cfg["tracking"], "enabled": False}})
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in signals.HANDLED}
-    procs = [mp.get_context("fork").Process(target=_process_main, args=(job, i, old)) for i in range(n)]
+    context = mp.get_context("fork")
+    reports = [context.Pipe(duplex=False) for _ in range(n)]
+    procs = [context.Process(target=_process_main, args=(job, i, old, reports[i][1])) for i in range(n)]
 
     def on_signal(signum, frame):
         stop.append(signum)
@@ -228,13 +255,17 @@ def run_workers(job: WorkerJob, n: int, echo, on_start, tick, engine) -> list[st
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    problems = []
-    for i, p in enumerate(procs):
+    lost, failed = [], []
+    for i, (p, (reader, _)) in enumerate(zip(procs, reports)):
         if p.exitcode in signals.EXIT_CODES:
             stop.append(p.exitcode - 128)
+        elif p.exitcode and p.exitcode < 0:
+            lost.append(f"worker {i} was killed ({signal.Signals(-p.exitcode).name})")
         elif p.exitcode:
-            how = f"was killed ({signal.Signals(-p.exitcode).name})" if p.exitcode < 0 else f"exited {p.exitcode}"
-            problems.append(f"worker {i} {how}")
+            failed.append((i, reader.recv() if reader.poll() else f"it exited {p.exitcode}"))
+    for pipe in reports:
+        for end in pipe:
+            end.close()
     if stop:
         raise signals.Terminated() if stop[0] == signal.SIGTERM else KeyboardInterrupt(signals.signal_name(stop[0]))
-    return problems
+    return lost, failed

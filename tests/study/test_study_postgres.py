@@ -30,7 +30,7 @@ from test_study_support import (
     trials,
     wait_for,
 )
-from test_study_workers import SLOW, check_budget, distinct, start_two_at_once
+from test_study_workers import SLOW, _busy_worker, _training, check_budget, distinct, start_two_at_once
 
 pytestmark = [
     pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
@@ -202,3 +202,46 @@ def test_a_server_stopped_mid_study_is_one_line_and_the_resume_goes_on_in_the_sa
     check_budget(url, mlflow_uri, 30, workers=2)
     (resumed,), _ = children(mlflow_uri)
     assert resumed.info.run_id == parent.info.run_id and resumed.info.status == "FINISHED"
+
+
+@pytest.mark.slow
+def test_a_worker_stopped_by_the_storage_fails_the_command_though_the_other_finishes(tmp_path, postgres):
+    # One worker held (SIGSTOP) mid-seed while the server is down, so that it never meets it: the
+    # other meets it and stops; the server back, the held one goes on and reaches the budget.
+    url = postgres.database("restarted")
+    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW, "run.max_episodes=80", storage=url)
+    proc = start_command(tmp_path, args, "run.log", "run.err")
+    stopped = False
+    try:
+        held = wait_for(
+            lambda: children(mlflow_uri)[0] and _busy_worker(url, proc.pid),
+            120,
+            "the parent run and a busy worker",
+            proc,
+        )
+        wait_for(lambda: _training(url, held), 60, "the worker in its trial's second seed", proc)
+        os.kill(held, signal.SIGSTOP)
+        postgres.stop()
+        stopped = True
+        wait_for(lambda: "stopped: " in (tmp_path / "run.log").read_text(), 60, "the other worker stopped", proc)
+        postgres.start()
+        stopped = False
+        os.kill(held, signal.SIGCONT)
+        code = proc.wait(timeout=180)
+    finally:
+        signal_group(proc, signal.SIGCONT)
+        signal_group(proc, signal.SIGKILL)
+        if stopped:
+            postgres.start()
+    out, err = (tmp_path / "run.log").read_text(), (tmp_path / "run.err").read_text()
+    counts = states(trials(url))
+    assert counts.get("COMPLETE", 0) + counts.get("PRUNED", 0) >= 8 and not counts.get("RUNNING"), (counts, out)
+    lines = own_lines(err)
+    assert code == 1 and len(lines) == 1, out + err
+    shown = re.escape(f"postgresql+psycopg2://mcq@127.0.0.1:{postgres.port}/restarted")
+    pattern = rf"mcq\.study: error: worker \d stopped: study\.storage={shown}: the database does not answer \(.+\); "
+    assert re.fullmatch(pattern + "start it, then run the same command again to resume", lines[0]), lines[0]
+    assert "Traceback" not in out + err and out.count("stopped: ") == 1
+    (parent,), _ = children(mlflow_uri)
+    assert parent.info.status == "FAILED" and parent.data.tags["error"].startswith("WorkerFailed: worker ")
