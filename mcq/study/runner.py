@@ -3,16 +3,18 @@
 The same command again resumes: the study is found by name, and ``n_trials`` counts its
 COMPLETE + PRUNED trials. A resumed study must measure what it measured before (its
 fingerprint): two measurements in one study would make its best trial meaningless. Whatever
-ends the invocation (done, Ctrl-C, SIGTERM), MLflow is brought up to date before it exits.
+ends the invocation (done, Ctrl-C, SIGTERM, a worker's error), MLflow is brought up to date
+before it exits; a storage that stops answering ends it with one line (exit 1) and the parent
+run FAILED, which the resume reopens.
 """
 
 from __future__ import annotations
 
 import contextlib
-import functools
 import itertools
 import json
 import time
+import uuid
 from datetime import datetime
 
 import optuna
@@ -23,8 +25,8 @@ from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
-from mcq.study.storage import open_storage, resolve_url, shown_url
-from mcq.study.worker import WorkerJob, run_workers, say
+from mcq.study.storage import StorageLost, lost_as_one_line, open_storage, resolve_url, shown_url
+from mcq.study.worker import WorkerFailed, WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
 
@@ -47,6 +49,7 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
             study.enqueue_trial(point)
         info = {
             "fingerprint": fingerprint,
+            "uid": uuid.uuid4().hex,  # tells this study from a later one of the same name (mcq.study.tracking)
             "definition": defn.definition,
             "modality": settings.modality.label,
             "objective": defn.describe_objective(settings),
@@ -106,7 +109,9 @@ def run_study(
     storage = open_storage(url, options.heartbeat_seconds, options.grace_seconds)
     name = options.name or f"{defn.definition}-{settings.modality.label}"
     tracker = interrupted = baseline = None
+    failed: list[tuple[int, str]] = []
     with contextlib.ExitStack() as stack:
+        stack.enter_context(lost_as_one_line(url))  # whatever the storage raises leaves as its one line
         study, created = open_study(storage, name, defn, settings, run_cfg, raw)
         fail_stale(study, options.grace_seconds)
         before = counted(study, FINISHED)
@@ -123,18 +128,24 @@ def run_study(
 
                 tracker = StudyTracking(settings, study, defn, raw, run_cfg, shown_url(url), created)
                 stack.enter_context(tracker)
+                stack.enter_context(lost_as_one_line(url))  # inside the run: it ends FAILED with that line
+                tracker.link()
                 echo(f"mcq.study: MLflow parent run {tracker.run_id} at {masked(settings.tracking.uri)}")
+
+        def tick() -> None:  # the command fails stale trials too: a stopped worker's, once the others are done
+            # a storage that does not answer is for the workers to meet; the command says so once they end
+            with contextlib.suppress(StorageLost), lost_as_one_line(url):
+                fail_stale(study, options.grace_seconds)
 
         try:
             if counted(study) < defn.n_trials:
-                # the command fails stale trials too: a stopped worker's, once the others are done
-                tick = functools.partial(fail_stale, study, options.grace_seconds)
-                for problem in run_workers(job, options.workers, echo, open_tracking, tick, storage.engine):
+                lost, failed = run_workers(job, options.workers, echo, open_tracking, tick, storage.engine)
+                for problem in lost:
                     echo(f"mcq.study: {problem}")
             else:
                 open_tracking()
             _wait_for_running(study, options, echo)
-            if options.evaluate_baseline:
+            if options.evaluate_baseline and not failed:
                 echo("mcq.study: the paper's parameters on the same seeds (trained once, then kept in the study)")
                 baseline = evaluate_baseline(study, defn, run_cfg)
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (mcq.processes.signals): the sync still runs
@@ -152,6 +163,9 @@ def run_study(
         if interrupted is not None:
             echo("mcq.study: finished trials are kept: re-run the same command to resume")
             raise interrupted
+        if failed:
+            raise WorkerFailed(failed)  # the parent run ends FAILED with it; the command exits 1
+        reached = counted(study) >= defn.n_trials
     if tracker is not None:
         echo(f"mcq.study: open the UI with: mlflow ui --backend-store-uri {masked(settings.tracking.uri)}")
-    return 0 if counted(study) >= defn.n_trials else 1
+    return 0 if reached else 1

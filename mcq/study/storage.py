@@ -7,7 +7,18 @@ runs in WAL mode with ``synchronous=NORMAL``, so that workers on one machine wri
 blocking readers and a commit costs no fsync (a crash may lose the last commits, never corrupt
 the file). ``postgresql://`` is mapped to the installed driver (SQLAlchemy 2 would pick
 psycopg 3). A storage that cannot be reached or written is one line within seconds
-(:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries.
+(:class:`StorageDown`, exit 1), never a driver's traceback after minutes of retries; one that
+stops answering while the study runs is one line too (:class:`StorageLost`, :func:`lost_as_one_line`).
+A server's pooled connection is checked as it is taken (SQLAlchemy's ``pool_pre_ping``): without
+it, the first write after a restart of the server goes to a connection the server has closed,
+and a worker stops although the server is back.
+
+Optuna changes a trial's state by reading it, then writing it (``set_trial_state_values``),
+relying on ``SELECT ... FOR UPDATE``, which SQLite ignores; and pysqlite opens the transaction
+only at the write. Two workers that ask at one moment would both take the same WAITING trial
+(a resume's re-queued ones, a grid's points), run it twice, and the second to finish would meet
+``ValueError: Cannot tell a COMPLETE trial``. On SQLite every change of a trial's state is
+therefore one step across processes (:class:`_Storage`).
 """
 
 from __future__ import annotations
@@ -27,7 +38,18 @@ from mcq.config.masking import masked
 from mcq.core.settings import ConfigError
 from mcq.tracking.store import mlflow_uri
 
-__all__ = ["DEFAULT_STORAGE", "StorageDown", "resolve_url", "open_storage", "experimental_once", "shown_url"]
+__all__ = [
+    "DEFAULT_STORAGE",
+    "RESUME",
+    "StorageDown",
+    "StorageLost",
+    "lost_cause",
+    "lost_as_one_line",
+    "resolve_url",
+    "open_storage",
+    "experimental_once",
+    "shown_url",
+]
 
 DEFAULT_STORAGE = "sqlite:///studies/storage/optuna.db"
 """Relative to the launch folder, like MLflow's default ``sqlite:///mlflow.db``."""
@@ -36,6 +58,7 @@ CONNECT_TIMEOUT_SECONDS = 5
 """How long a server may take to answer (so that a down one is reported within 15 s)."""
 SQLITE_LOCK_SECONDS = 60
 """How long a SQLite writer waits for another's lock (sqlite's 5 s is short for 2+ writers)."""
+RESUME = "run the same command again to resume"
 
 
 class StorageDown(RuntimeError):
@@ -43,8 +66,49 @@ class StorageDown(RuntimeError):
 
     def __init__(self, url: str, exc: BaseException):
         cause = getattr(exc, "orig", None) or exc
+        super().__init__(self.line(shown_url(url), cause, sqlite_path(url) is not None))
+
+    @staticmethod
+    def line(shown: str, cause: BaseException, sqlite: bool) -> str:
         problem = " ".join(str(cause).split())[:300] or type(cause).__name__
-        super().__init__(f"study.storage={shown_url(url)} cannot be used: {problem}")
+        return f"study.storage={shown} cannot be used: {problem}"
+
+
+class StorageLost(StorageDown):
+    """The storage stopped answering, or failed a write, while the study ran."""
+
+    @staticmethod
+    def line(shown: str, cause: BaseException, sqlite: bool) -> str:
+        # the driver's first line: psycopg2 adds hints on the next ones ("Is the server running ...")
+        problem = next((line.strip() for line in str(cause).splitlines() if line.strip()), type(cause).__name__)
+        what, remedy = ("the database failed", "fix it") if sqlite else ("the database does not answer", "start it")
+        return f"study.storage={shown}: {what} ({problem[:200]}); {remedy}, then {RESUME}"
+
+
+def lost_cause(exc: BaseException) -> BaseException | None:
+    """The driver's error behind ``exc`` when the storage itself failed (a connection refused or
+    cut, a file that cannot be written), else None. Optuna wraps it in ``StorageInternalError``,
+    and a handler that wrote to the storage again chains a second one."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, (sqlalchemy.exc.OperationalError, sqlalchemy.exc.InterfaceError)):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+@contextlib.contextmanager
+def lost_as_one_line(url: str):
+    """Raise a failure of the storage inside the block as :class:`StorageLost`, its one line."""
+    try:
+        yield
+    except StorageDown:
+        raise
+    except Exception as exc:
+        if (cause := lost_cause(exc)) is None:
+            raise
+        raise StorageLost(url, cause) from None
 
 
 def resolve_url(storage: str | None) -> str:
@@ -73,6 +137,43 @@ def shown_url(url: str) -> str:
     return masked(url)
 
 
+@contextlib.contextmanager
+def _flocked(lock: Path | None):
+    """An exclusive ``flock`` on the file ``lock`` for the block (none when None)."""
+    with contextlib.ExitStack() as held:
+        if lock is not None:
+            fcntl.flock(held.enter_context(open(lock, "a")), fcntl.LOCK_EX)  # released as it closes
+        yield
+
+
+class _Storage(optuna.storages.RDBStorage):
+    """Optuna's RDB storage, with a trial's change of state one step across processes on SQLite
+    (see the module doc), and a heartbeat that outlives a storage that does not answer for a while.
+
+    ``state_lock`` is a file beside the database (SQLite's processes share a machine); only the
+    state changes take it, a few per trial, each a short transaction: a worker stopped while it
+    holds the lock stalls the others' next ask or tell, not their training.
+    """
+
+    def __init__(self, *args, state_lock: Path | None = None, **kwargs):
+        self.state_lock = state_lock
+        super().__init__(*args, **kwargs)
+
+    def set_trial_state_values(self, trial_id, state, values=None) -> bool:
+        with _flocked(self.state_lock):
+            return super().set_trial_state_values(trial_id, state, values)
+
+    def record_heartbeat(self, trial_id: int) -> None:
+        """A beat the storage did not take is skipped: the thread beats on, and the worker's own next
+        write says whether the storage is back. Raised, it would end the thread with a traceback, and
+        the trial would go stale even if the storage answered again a moment later."""
+        try:
+            super().record_heartbeat(trial_id)
+        except Exception as exc:
+            if lost_cause(exc) is None:
+                raise
+
+
 class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
     """Optuna's re-run of a stale trial, skipping one that another process has queued again already.
 
@@ -90,9 +191,7 @@ class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
         self.lock = lock
 
     def __call__(self, study, trial) -> None:
-        with contextlib.ExitStack() as held:
-            if self.lock is not None:
-                fcntl.flock(held.enter_context(open(self.lock, "a")), fcntl.LOCK_EX)  # released as it closes
+        with _flocked(self.lock):
             queued = study.get_trials(deepcopy=False)
             if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
                 super().__call__(study, trial)
@@ -132,12 +231,13 @@ def open_storage(url: str, heartbeat_seconds: int, grace_seconds: int):
         raise StorageDown(url, exc) from None
     for attempt in range(5):
         try:
-            storage = optuna.storages.RDBStorage(
+            storage = _Storage(
                 url,
-                engine_kwargs={"connect_args": connect_args},
+                engine_kwargs={"connect_args": connect_args, **({} if path else {"pool_pre_ping": True})},
                 heartbeat_interval=heartbeat_seconds,
                 grace_period=grace_seconds,
                 heartbeat_stale_trial_callback=_RetryOnce(path and path.with_name(f"{path.name}.retry.lock")),
+                state_lock=path and path.with_name(f"{path.name}.state.lock"),
             )
             break
         except sqlalchemy.exc.SQLAlchemyError as exc:

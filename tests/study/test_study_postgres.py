@@ -1,4 +1,5 @@
-"""A study on a real PostgreSQL server, shared by two commands as two machines would share it.
+"""A study on a real PostgreSQL server, shared by two commands as two machines would share it,
+and the server stopped under a running study.
 
 The test starts its own server (initdb + pg_ctl into a tmp folder, on a free loopback port;
 as the 'postgres' user when run as root, since PostgreSQL refuses to run as root). It skips,
@@ -7,10 +8,24 @@ saying why, only where no PostgreSQL server binaries exist; .ci/run installs the
 
 from __future__ import annotations
 
+import os
+import re
+
 import pytest
 from postgres_support import free_port
-from test_study_support import children, run_command, study_args
-from test_study_workers import check_budget, distinct, start_two_at_once
+from test_study_support import (
+    children,
+    own_lines,
+    run_command,
+    signal,
+    signal_group,
+    start_command,
+    states,
+    study_args,
+    trials,
+    wait_for,
+)
+from test_study_workers import SLOW, _busy_worker, _training, check_budget, distinct, start_two_at_once
 
 pytestmark = [
     pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
@@ -50,3 +65,85 @@ def test_a_server_that_is_down_is_one_line_and_the_command_ends(tmp_path):
     assert p.returncode == 1 and len(lines) == 1, p.stderr
     assert lines[0].startswith(f"mcq.study: error: study.storage=postgresql+psycopg2://mcq@127.0.0.1:{port}/studies")
     assert "cannot be used" in lines[0]
+
+
+@pytest.mark.slow
+def test_a_server_stopped_mid_study_is_one_line_and_the_resume_goes_on_in_the_same_parent_run(tmp_path, postgres):
+    url = postgres.database("stopped", password="s3cret")  # a password, to see it masked
+    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=30", *SLOW, storage=url)  # past the parent's opening
+    proc = start_command(tmp_path, args, "first.log", "first.err")
+    stopped = False
+    try:
+        wait_for(
+            lambda: children(mlflow_uri)[0] and (n := states(trials(url))).get("COMPLETE") and n.get("RUNNING"),
+            120,
+            "the parent run, a complete trial and a running one",
+            proc,
+        )
+        postgres.stop()  # fast: the server ends every session now, mid-trial
+        stopped = True
+        code = proc.wait(timeout=120)
+    finally:
+        signal_group(proc, signal.SIGKILL)
+        if stopped:
+            postgres.start()  # also for the module's other tests
+    out, err = (tmp_path / "first.log").read_text(), (tmp_path / "first.err").read_text()
+    lines = own_lines(err)
+    assert code == 1 and len(lines) == 1, err
+    shown = f"postgresql+psycopg2://mcq:***@127.0.0.1:{postgres.port}/stopped"
+    pattern = rf"mcq\.study: error: study\.storage={re.escape(shown)}: the database does not answer \(.+\); "
+    assert re.fullmatch(pattern + "start it, then run the same command again to resume", lines[0]), lines[0]
+    assert "Traceback" not in out + err and "s3cret" not in out + err
+    (parent,), _ = children(mlflow_uri)
+    assert parent.info.status == "FAILED" and "the database does not answer" in parent.data.tags["error"]
+    assert "s3cret" not in parent.data.tags["optuna.storage"]
+    # The server back, the same command resumes: into the same parent run, which it ends FINISHED.
+    p = run_command(tmp_path, args)
+    assert p.returncode == 0 and own_lines(p.stderr) == [], p.stdout + p.stderr
+    check_budget(url, mlflow_uri, 30, workers=2)
+    (resumed,), _ = children(mlflow_uri)
+    assert resumed.info.run_id == parent.info.run_id and resumed.info.status == "FINISHED"
+
+
+@pytest.mark.slow
+def test_a_worker_stopped_by_the_storage_fails_the_command_though_the_other_finishes(tmp_path, postgres):
+    # One worker held (SIGSTOP) mid-seed while the server is down, so that it never meets it: the
+    # other meets it and stops; the server back, the held one goes on and reaches the budget.
+    url = postgres.database("restarted")
+    mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW, "run.max_episodes=80", storage=url)
+    proc = start_command(tmp_path, args, "run.log", "run.err")
+    stopped = False
+    try:
+        held = wait_for(
+            lambda: children(mlflow_uri)[0] and _busy_worker(url, proc.pid),
+            120,
+            "the parent run and a busy worker",
+            proc,
+        )
+        wait_for(lambda: _training(url, held), 60, "the worker in its trial's second seed", proc)
+        os.kill(held, signal.SIGSTOP)
+        postgres.stop()
+        stopped = True
+        wait_for(lambda: "stopped: " in (tmp_path / "run.log").read_text(), 60, "the other worker stopped", proc)
+        postgres.start()
+        stopped = False
+        os.kill(held, signal.SIGCONT)
+        code = proc.wait(timeout=180)
+    finally:
+        signal_group(proc, signal.SIGCONT)
+        signal_group(proc, signal.SIGKILL)
+        if stopped:
+            postgres.start()
+    out, err = (tmp_path / "run.log").read_text(), (tmp_path / "run.err").read_text()
+    counts = states(trials(url))
+    assert counts.get("COMPLETE", 0) + counts.get("PRUNED", 0) >= 8 and not counts.get("RUNNING"), (counts, out)
+    lines = own_lines(err)
+    assert code == 1 and len(lines) == 1, out + err
+    shown = re.escape(f"postgresql+psycopg2://mcq@127.0.0.1:{postgres.port}/restarted")
+    pattern = rf"mcq\.study: error: worker \d stopped: study\.storage={shown}: the database does not answer \(.+\); "
+    assert re.fullmatch(pattern + "start it, then run the same command again to resume", lines[0]), lines[0]
+    assert "Traceback" not in out + err and out.count("stopped: ") == 1
+    (parent,), _ = children(mlflow_uri)
+    assert parent.info.status == "FAILED" and parent.data.tags["error"].startswith("WorkerFailed: worker ")
