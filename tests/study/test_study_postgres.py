@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 
 import pytest
 from postgres_support import free_port
@@ -25,7 +26,7 @@ from test_study_support import (
     trials,
     wait_for,
 )
-from test_study_workers import SLOW, _busy_worker, _training, check_budget, distinct, start_two_at_once
+from test_study_workers import SLOW, _busy_worker, check_budget, distinct, start_two_at_once
 
 pytestmark = [
     pytest.mark.xdist_group("postgres"),  # one worker builds the module's fixture, once
@@ -106,13 +107,36 @@ def test_a_server_stopped_mid_study_is_one_line_and_the_resume_goes_on_in_the_sa
     assert resumed.info.run_id == parent.info.run_id and resumed.info.status == "FINISHED"
 
 
+def _in_second_seed(url, pid: int) -> bool:
+    return any(
+        t.state.name == "RUNNING"
+        and t.user_attrs.get("worker", "").endswith(f":{pid}")
+        and len(t.user_attrs.get("seeds") or []) == 1
+        for t in trials(url)
+    )
+
+
+def hold_mid_seed(url, pid: int, proc, attempts: int = 10) -> None:
+    """SIGSTOP ``pid`` while it trains its trial's second (last) seed, not while it writes: a write
+    cut short by the server's stop would fail as the worker goes on, stopping it too. As in
+    ``stop_mid_trial``: past the writes that follow the first seed, then read again while it is stopped."""
+    for _ in range(attempts):
+        wait_for(lambda: _in_second_seed(url, pid), 60, "the worker in its trial's second seed", proc)
+        time.sleep(0.4)
+        os.kill(pid, signal.SIGSTOP)
+        if _in_second_seed(url, pid):  # it cannot move on while stopped
+            return
+        os.kill(pid, signal.SIGCONT)
+    raise AssertionError(f"process {pid} was not in a trial's second seed at each of {attempts} stops")
+
+
 @pytest.mark.slow
 def test_a_worker_stopped_by_the_storage_fails_the_command_though_the_other_finishes(tmp_path, postgres):
     # One worker held (SIGSTOP) mid-seed while the server is down, so that it never meets it: the
     # other meets it and stops; the server back, the held one goes on and reaches the budget.
     url = postgres.database("restarted")
     mlflow_uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=8", *SLOW, "run.max_episodes=80", storage=url)
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=16", *SLOW, "run.max_episodes=80", storage=url)
     proc = start_command(tmp_path, args, "run.log", "run.err")
     stopped = False
     try:
@@ -122,8 +146,7 @@ def test_a_worker_stopped_by_the_storage_fails_the_command_though_the_other_fini
             "the parent run and a busy worker",
             proc,
         )
-        wait_for(lambda: _training(url, held), 60, "the worker in its trial's second seed", proc)
-        os.kill(held, signal.SIGSTOP)
+        hold_mid_seed(url, held, proc)
         postgres.stop()
         stopped = True
         wait_for(lambda: "stopped: " in (tmp_path / "run.log").read_text(), 60, "the other worker stopped", proc)
@@ -138,7 +161,7 @@ def test_a_worker_stopped_by_the_storage_fails_the_command_though_the_other_fini
             postgres.start()
     out, err = (tmp_path / "run.log").read_text(), (tmp_path / "run.err").read_text()
     counts = states(trials(url))
-    assert counts.get("COMPLETE", 0) + counts.get("PRUNED", 0) >= 8 and not counts.get("RUNNING"), (counts, out)
+    assert counts.get("COMPLETE", 0) + counts.get("PRUNED", 0) >= 16 and not counts.get("RUNNING"), (counts, out)
     lines = own_lines(err)
     assert code == 1 and len(lines) == 1, out + err
     shown = re.escape(f"postgresql+psycopg2://mcq@127.0.0.1:{postgres.port}/restarted")
