@@ -15,7 +15,6 @@ import itertools
 import json
 import time
 import uuid
-from datetime import datetime
 
 import optuna
 from optuna.trial import TrialState
@@ -25,7 +24,7 @@ from mcq.core.settings import ConfigError, Settings
 from mcq.study.definition import STUDY_ATTR, StudyDefinition, StudySection, parent_attr
 from mcq.study.objective import evaluate_baseline
 from mcq.study.results import StudyResult, counted, summary_table
-from mcq.study.storage import StorageLost, lost_as_one_line, open_storage, resolve_url, shown_url
+from mcq.study.storage import StorageLost, fail_stale, lost_as_one_line, open_storage, resolve_url, shown_url
 from mcq.study.worker import WorkerFailed, WorkerJob, run_workers, say
 
 __all__ = ["open_study", "fail_stale", "run_study"]
@@ -67,22 +66,6 @@ def open_study(storage, name: str, defn: StudyDefinition, settings: Settings, ru
             "resume it with its own config or choose another study.name",
         )
     return study, created
-
-
-def fail_stale(study, grace_seconds: int) -> None:
-    """Fail and re-queue stale trials: Optuna's check, plus trials that never beat. Optuna only sees
-    trials with a heartbeat; a worker killed between asking for a trial and its first beat (while
-    the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
-    attribute): past the grace period it is failed and re-queued like a stale one."""
-    optuna.storages.fail_stale_trials(study)
-    storage = study._storage  # private; the optuna bound pins it: the re-queue callback is the storage's
-    retry = storage.get_heartbeat_stale_trial_callback()
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        silent = (datetime.now() - t.datetime_start).total_seconds() > grace_seconds
-        if "worker" not in t.user_attrs and silent:
-            with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):  # another command got there first
-                if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
-                    retry(study, storage.get_trial(t._trial_id))
 
 
 def _wait_for_running(study, options: StudySection, echo) -> None:

@@ -27,11 +27,13 @@ import contextlib
 import fcntl
 import time
 import warnings
+from datetime import datetime
 from pathlib import Path
 
 import optuna
 import sqlalchemy
 from optuna.exceptions import ExperimentalWarning
+from optuna.trial import TrialState
 from sqlalchemy.engine import make_url
 
 from mcq.config.masking import masked
@@ -48,6 +50,7 @@ __all__ = [
     "resolve_url",
     "open_storage",
     "experimental_once",
+    "fail_stale",
     "shown_url",
 ]
 
@@ -195,6 +198,22 @@ class _RetryOnce(optuna.storages.RetryHeartbeatStaleTrialCallback):
             queued = study.get_trials(deepcopy=False)
             if not any(t.system_attrs.get("retry_history", [None])[-1] == trial.number for t in queued):
                 super().__call__(study, trial)
+
+
+def fail_stale(study, grace_seconds: int) -> None:
+    """Fail and re-queue stale trials: Optuna's check, plus trials that never beat. Optuna only sees
+    trials with a heartbeat; a worker killed between asking for a trial and its first beat (while
+    the sampler samples) would leave it RUNNING forever. Its objective never started (no ``worker``
+    attribute): past the grace period it is failed and re-queued like a stale one."""
+    optuna.storages.fail_stale_trials(study)
+    storage = study._storage  # private; the optuna bound pins it: the re-queue callback is the storage's
+    retry = storage.get_heartbeat_stale_trial_callback()
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        silent = (datetime.now() - t.datetime_start).total_seconds() > grace_seconds
+        if "worker" not in t.user_attrs and silent:
+            with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):  # another command got there first
+                if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
+                    retry(study, storage.get_trial(t._trial_id))
 
 
 def experimental_once() -> None:

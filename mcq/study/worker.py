@@ -48,7 +48,7 @@ from mcq.processes import signals
 from mcq.study.definition import StudyDefinition
 from mcq.study.objective import ERROR_ATTR, SEEDS_ATTR, TrialObjective
 from mcq.study.results import counted
-from mcq.study.storage import RESUME, StorageLost, lost_cause, open_storage
+from mcq.study.storage import RESUME, StorageLost, fail_stale, lost_cause, open_storage
 
 __all__ = ["WorkerJob", "WorkerFailed", "process_seed", "run_worker", "run_workers", "why_stopped", "say"]
 
@@ -120,6 +120,19 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
     def grid_done(study) -> bool:  # every point was queued at creation: nothing left to sample
         return defn.is_grid and not study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
 
+    def to_run(study) -> bool:
+        """Whether the study needs a trial of this worker. A grid whose points are all taken (none
+        WAITING) may still get one back: a RUNNING trial may be a dead worker's (a killed command's,
+        resumed within the grace period), queued again once stale. So the worker waits while one runs,
+        else the resume's workers would end first, and the command with its budget short."""
+        while grid_done(study) and counted(study) < defn.n_trials:
+            if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                return False
+            with signals.allowed():  # nothing of this worker's runs: Ctrl-C may end it here
+                time.sleep(job.heartbeat_seconds)
+            fail_stale(study, job.grace_seconds)  # a stale one is queued again
+        return counted(study) < defn.n_trials
+
     def after_trial(study, t) -> None:  # the line per trial, and the stops Optuna's budget does not see
         if t.state == TrialState.COMPLETE:
             what = f"complete, objective {t.value:g}"
@@ -136,10 +149,9 @@ def run_worker(job: WorkerJob, index: int, echo=print) -> None:
 
     budget = MaxTrialsCallback(defn.n_trials, states=(TrialState.COMPLETE, TrialState.PRUNED))
     with signals.deferred():  # signals are taken only while a trial trains (TrialObjective); see the module doc
-        while counted(study) < defn.n_trials and _own_errors(study) < most_errors and not grid_done(study):
+        while _own_errors(study) < most_errors and to_run(study):
             try:
                 study.optimize(objective, catch=(Exception,), callbacks=[budget, after_trial])
-                return
             except (KeyboardInterrupt, Exception) as exc:
                 trial = storage.get_trial(objective.trial_id) if objective.trial_id is not None else None
                 failed = trial is not None and trial.state == TrialState.FAIL

@@ -267,20 +267,21 @@ def test_ctrl_c_of_the_group_then_a_resume_holds_the_budget(tmp_path):
 
 
 def test_a_killed_group_then_a_resume_runs_each_queued_trial_in_one_worker(tmp_path):
-    # A grid on SQLite: every point is a WAITING trial, and the killed command's running ones are
-    # queued again, so the resume's two workers take queued trials at the same moments throughout.
+    # A grid on SQLite, killed once every point is taken: the resume finds none WAITING, its two
+    # workers wait for the killed trials to go stale, and both take the re-queued ones at one moment.
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
-    args = study_args(tmp_path, "study=paper_grid", "study.workers=2", *SLOW, "run.max_episodes=20")
+    # seeds long enough (80 episodes) that the last trials run for a while
+    args = study_args(tmp_path, "study=paper_grid", "study.workers=2", *SLOW, "run.max_episodes=80")
     proc = start_command(tmp_path, args, "first.log")
     try:
-        wait_for(  # its parent run made, which the resume reopens (else the resume waits for it, 60 s)
+        wait_for(
             lambda: (
                 children(mlflow_uri)[0]
-                and (n := states(trials(url, "paper_grid-fm0"))).get("COMPLETE")
-                and n.get("RUNNING", 0) >= 2
+                and (n := states(trials(url, "paper_grid-fm0"))).get("RUNNING", 0) >= 2
+                and not n.get("WAITING")
             ),
-            120,
-            "the parent run, a complete trial and two running ones",
+            180,
+            "every point taken, two running",
             proc,
         )
     finally:
@@ -291,7 +292,7 @@ def test_a_killed_group_then_a_resume_runs_each_queued_trial_in_one_worker(tmp_p
     assert p.returncode == 0 and own_lines(p.stderr) == [], p.stdout + p.stderr
     assert "Traceback" not in p.stdout + p.stderr and "stopped:" not in p.stdout
     told = re.findall(r"paper_grid-fm0 trial (\d+): ", p.stdout)
-    assert len(told) == len(set(told)), p.stdout  # no trial run by both workers
+    assert told and len(told) == len(set(told)), p.stdout  # no trial run by both workers
     ts = check_budget(url, mlflow_uri, 24, workers=2, name="paper_grid-fm0")
     points = [tuple(sorted(t.params.items())) for t in ts if t.state.name == "COMPLETE"]
     assert len(points) == len(set(points)) == 24  # every point once
