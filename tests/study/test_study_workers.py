@@ -103,8 +103,9 @@ def _busy_worker(url, command_pid):
 def test_a_killed_worker_then_a_resume(tmp_path):
     url, mlflow_uri = f"sqlite:///{tmp_path / 'optuna.db'}", f"sqlite:///{tmp_path / 'mlflow.db'}"
     # seeds long enough (80 episodes) that a worker seen in its trial's second seed is still in it
-    # a moment later, when it is killed: one killed between two trials would leave nothing stale
-    args = study_args(tmp_path, "study.workers=2", "study.n_trials=4", *SLOW, "run.max_episodes=80")
+    # a moment later, when it is killed: one killed between two trials would leave nothing stale;
+    # and trials enough that the study is far from done when the test acts (4 could end first)
+    args = study_args(tmp_path, "study.workers=2", "study.n_trials=10", *SLOW, "run.max_episodes=80")
     proc = start_command(tmp_path, args, "first.log")
     try:
         victim = wait_for(
@@ -126,7 +127,7 @@ def test_a_killed_worker_then_a_resume(tmp_path):
     assert killed and all("error" not in t.user_attrs for t in killed)  # failed stale, by the heartbeat
     # Then the whole command killed at once (SIGKILL to the group): its trials stay RUNNING...
     done = states(trials(url)).get("COMPLETE", 0)
-    proc = start_command(tmp_path, [*args, "study.n_trials=7"], "second.log")
+    proc = start_command(tmp_path, [*args, "study.n_trials=14"], "second.log")
     try:
         wait_for(
             lambda: (n := states(trials(url))).get("COMPLETE", 0) > done and n.get("RUNNING"),
@@ -139,10 +140,10 @@ def test_a_killed_worker_then_a_resume(tmp_path):
         proc.wait(timeout=30)
     assert states(trials(url)).get("RUNNING")
     # ...until one more invocation of the same command fails them as stale and holds the budget.
-    args = [*args, "study.n_trials=7"]
+    args = [*args, "study.n_trials=14"]
     p = run_command(tmp_path, args)
     assert p.returncode == 0, p.stdout + p.stderr
-    ts = check_budget(url, mlflow_uri, 7, workers=2)
+    ts = check_budget(url, mlflow_uri, 14, workers=2)
     assert distinct(ts)
     retried = [t for t in ts if t.system_attrs.get("failed_trial") in {k.number for k in killed}]
     # A re-run keeps every value its original had; one killed while it was still suggesting
