@@ -136,6 +136,7 @@ def test_a_signal_ends_every_workers_run_killed_and_leaves_no_worker(tmp_path, m
         ("basic", "mcq: error: the sweep's launcher failed: FileNotFoundError"),
     ],
 )
+@pytest.mark.slow  # a real process
 def test_a_job_that_fails_by_an_error_stops_the_sweep_with_one_line_naming_it(tmp_path, launcher, head):
     """Not bad input and not a store fault: a job whose output folder cannot be made."""
     done = command(

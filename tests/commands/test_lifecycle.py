@@ -336,6 +336,7 @@ def _journal_mode(db) -> str:
         conn.close()
 
 
+@pytest.mark.slow  # a real process
 def test_a_store_written_by_a_sweep_is_whole_in_its_one_file(tmp_path, template):
     """The two workers of a sweep commit into one SQLite file; it stays in the rollback journal,
     so nothing beside ``mlflow.db`` is needed to copy or read it."""

@@ -221,6 +221,7 @@ def test_a_tracking_server_stopped_mid_run_fails_clearly_and_nothing_hangs(tmp_p
     assert got.info.status == "KILLED" and f"process {run.pid} " in got.data.tags[KILLED_REASON_TAG]
 
 
+@pytest.mark.slow  # a real process
 @pytest.mark.skipif(os.geteuid() != 0, reason="mounts a small tmpfs: needs root")
 def test_the_disk_filling_mid_run_is_one_line_and_the_run_ends_failed(tmp_path, template_db):
     """A store on a 3 MB file system that a long run's live series fill: the training stops at
